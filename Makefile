@@ -1,0 +1,32 @@
+# Two entry points for a fresh machine: `make demo` and `make test`. Both create .venv and install.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint install clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e ".[dev]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/reflexdsl check topologies/h0918_rs2.reflex
+	$(BIN)/reflexdsl compile topologies/h0918_rs2.reflex --emit summary
+	$(BIN)/reflexdsl render topologies/h0918_rs2.reflex --out out/demo/h0918_rs2.png
+	MUJOCO_GL=egl $(BIN)/reflexdsl walk topologies/h0918_rs2.reflex --params topologies/h0918_rs2.speed1.2.params.json \
+	  --speed 1.2 --duration 25 --sto out/demo/walk.sto --video out/demo/walk.mp4 --analyze out/demo/analysis
+
+test: $(STAMP)
+	$(BIN)/ruff check reflexdsl envs agents tests examples
+	MUJOCO_GL=egl $(BIN)/pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check reflexdsl envs agents tests examples
+
+clean:
+	rm -rf $(VENV) out .pytest_cache

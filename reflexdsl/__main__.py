@@ -1,0 +1,5 @@
+import sys
+
+from reflexdsl.cli import main
+
+sys.exit(main())

@@ -1,0 +1,76 @@
+"""The `reflexdsl` command line. Each subcommand lives in its own module under reflexdsl/commands/.
+
+A command module defines `register(subparsers)` (adds its parser and sets `func`) and imports heavy
+libraries (mujoco, torch) inside the function that runs it, so `reflexdsl --help` stays fast.
+Exit codes: 0 success, 1 invalid input file or failed job, 2 bad usage, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from reflexdsl.errors import UserError
+
+# Order is the order in `reflexdsl --help`.
+COMMAND_MODULES = (
+    "reflexdsl.commands.check",
+    "reflexdsl.commands.compile",
+    "reflexdsl.commands.render",
+    "reflexdsl.commands.fmt",
+    "reflexdsl.commands.params",
+    "reflexdsl.commands.import_scone",
+    "reflexdsl.commands.walk",
+    "reflexdsl.commands.optimize",
+    "reflexdsl.commands.analyze",
+    "reflexdsl.commands.train",
+    "reflexdsl.commands.bench",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="reflexdsl",
+        description="Write reflex topologies, compile them to numpy kernels, and walk a muscle-driven human in MuJoCo.",
+    )
+    parser.add_argument("--version", action="version", version=_version())
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # a command not written yet in this checkout
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def _version() -> str:
+    from reflexdsl import __version__
+
+    return f"reflexdsl {__version__}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        code = args.func(args)
+    except UserError as exc:
+        print(exc.render(), file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    return int(code or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
