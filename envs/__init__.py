@@ -1,0 +1,36 @@
+"""The H0918 MuJoCo walker and its Gymnasium environments (installed as `reflexdsl.envs`).
+
+    env = reflexdsl.envs.make("residual", topology="topologies/h0918_rs2.reflex",
+                              params="topologies/h0918_rs2.speed1.2.params.json", target_speed=1.2)
+
+or through Gymnasium: `gymnasium.make("reflexdsl/H0918Residual-v0", topology=..., params=...)`.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+ENV_IDS = {
+    "reflex": "reflexdsl/H0918Reflex-v0",
+    "residual": "reflexdsl/H0918Residual-v0",
+    "direct": "reflexdsl/H0918Direct-v0",
+}
+
+
+def make(mode: str = "reflex", **kwargs):
+    """Create the walker env in one of the modes "reflex", "residual", "direct" (see envs/env.py)."""
+    from .env import H0918WalkEnv
+
+    return H0918WalkEnv(mode=mode, **kwargs)
+
+
+def _register() -> None:
+    for mode, env_id in ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point="reflexdsl.envs.env:H0918WalkEnv", kwargs={"mode": mode},
+                         disable_env_checker=True)
+
+
+_register()
+
+__all__ = ["make", "ENV_IDS"]

@@ -1,0 +1,242 @@
+"""Gymnasium environment: the H0918 walker with the compiled reflex kernel in the loop.
+
+Modes:
+- "reflex": the nominal reflex controller, no action (a zero-length action vector).
+- "residual": action in [−1, 1]^k on the topology's residual slots, p = p0·(1 + λa) (the paper's method).
+- "direct": 18 muscle excitations in [0, 1] (the E2E-RL and DEP-RL baselines); the reflex kernel is not used.
+
+One env step is `frame_skip` reflex control steps (default 5 × 5 ms = 25 ms, so a 25 s episode is 1000 steps,
+as in the paper and depRL); the action is held over those control steps.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .model import COORDINATES, MUSCLES
+from .recorder import Recorder
+from .reward import TERMS, RewardWeights, reward_terms
+from .gait_phase import GaitThresholds
+from .walker import InitialState, Push, Walker
+
+OBS_LAYOUT = (  # (block, size) in observation order; docs/ENV.md
+    ("fiber_length", 18), ("fiber_velocity", 18), ("muscle_force", 18), ("excitation", 18),
+    ("torso_orientation_quat", 4), ("torso_angular_velocity", 3), ("feet_relative_position", 6),
+    ("dof_position", 9), ("dof_velocity", 9), ("activation", 18),
+)
+OBS_DIM = sum(n for _, n in OBS_LAYOUT)  # 121
+MODES = ("reflex", "residual", "direct")
+
+
+def compile_controller(topology, params=None, residual=None, dt: float = 0.005):
+    """Load and compile a topology (path, text-loaded Topology or kernel), then apply a parameter file.
+
+    Returns (kernel, extra) where extra is the parameter file's free-form section ({} without one).
+    """
+    import reflexdsl
+
+    if hasattr(topology, "step") and hasattr(topology, "param_names"):
+        kernel = topology
+        topo = None
+    else:
+        topo = reflexdsl.load(topology) if isinstance(topology, (str, Path)) else topology
+        kernel = reflexdsl.compile(topo, dt=dt, n_envs=1, residual=residual)
+    extra: dict[str, Any] = {}
+    if params is not None:
+        if topo is None:
+            raise ValueError("a parameter file needs the topology, not a precompiled kernel")
+        param_file = reflexdsl.read_params(params, topo)
+        param_file.apply(kernel)
+        extra = dict(param_file.extra)
+    return kernel, extra
+
+
+def initial_state_from_extra(extra: dict, **overrides) -> InitialState:
+    return InitialState(
+        offsets=dict(extra.get("init_offsets", {})),
+        pelvis_height_offset=float(extra.get("pelvis_height_offset", 0.0)),
+        **overrides,
+    )
+
+
+class H0918WalkEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 40}
+
+    def __init__(self, mode: str = "reflex", topology: str | Path = "topologies/h0918_rs2.reflex",
+                 params: str | Path | None = None, target_speed: float = 1.2, duration_s: float = 25.0,
+                 control_dt: float = 0.005, frame_skip: int = 5, residual: list[str] | None = None,
+                 reward: dict | None = None, position_noise: float = 0.0, velocity_noise: float = 0.0,
+                 random_swap: bool = False, pushes: list[Push] | None = None,
+                 weakness: dict[str, float] | None = None, record: bool = False,
+                 render_mode: str | None = None, render_size: tuple[int, int] = (640, 480),
+                 init_offsets: dict[str, float] | None = None, pelvis_height_offset: float | None = None,
+                 swap_legs: bool = False):
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
+        if not (target_speed > 0 and math.isfinite(target_speed)):
+            raise ValueError(f"target speed must be a positive number of m/s, got {target_speed}")
+        if duration_s <= 0 or frame_skip < 1:
+            raise ValueError("duration must be > 0 s and frame_skip >= 1")
+        self.mode = mode
+        self.target_speed = float(target_speed)
+        self.duration_s = float(duration_s)
+        self.frame_skip = int(frame_skip)
+        self.render_mode = render_mode
+        self.render_size = render_size
+        self.kernel, extra = compile_controller(topology, params, residual, control_dt)
+        self.param_extra = extra
+        self.walker = Walker(self.kernel if mode != "direct" else None, control_dt=control_dt, weakness=weakness,
+                             pushes=pushes or [], gait=GaitThresholds.from_mapping(dict(self.kernel.gait)))
+        self.init = initial_state_from_extra(extra, position_noise=position_noise, velocity_noise=velocity_noise)
+        if init_offsets is not None:
+            self.init.offsets = dict(init_offsets)
+        if pelvis_height_offset is not None:
+            self.init.pelvis_height_offset = float(pelvis_height_offset)
+        self.init.swap_legs = bool(swap_legs)
+        self.random_swap = random_swap
+        self.weights = RewardWeights.from_mapping(reward or {})
+        self.residual_names = tuple(self.kernel.residual_names) if mode == "residual" else ()
+        if mode == "residual" and not self.residual_names:
+            raise ValueError("the topology declares no residual slots; add a `residual` block or pass residual=[...]")
+        if mode == "residual":
+            k = len(self.residual_names)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(k,), dtype=np.float64)
+        elif mode == "direct":
+            self.action_space = gym.spaces.Box(0.0, 1.0, shape=(18,), dtype=np.float64)
+        else:
+            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(0,), dtype=np.float64)
+        self.action_dim = max(int(self.action_space.shape[0]), 1)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)
+        self.recorder = Recorder(self.residual_names) if record else None
+        self.walker.recorder = self.recorder
+        self._renderer = None
+        self._obs = np.zeros(OBS_DIM)
+        self._delta_p = np.zeros(len(self.residual_names))
+        self._prev_delta_p = np.zeros(len(self.residual_names))
+        self._steps = 0
+        self._max_steps = int(round(self.duration_s / (control_dt * frame_skip)))
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        init = self.init
+        if self.random_swap:
+            init = InitialState(init.offsets, init.pelvis_height_offset, init.position_noise, init.velocity_noise,
+                                swap_legs=bool(self.np_random.random() < 0.5))
+        self.walker.reset(init, self.target_speed, self.np_random)
+        self._steps = 0
+        self._delta_p[:] = 0.0
+        self._prev_delta_p[:] = 0.0
+        self._distance_start = float(self.walker.com()[0][0])
+        return self._observation(), self._info({})
+
+    def step(self, action):
+        walker = self.walker
+        residual = excitation = None
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if self.mode == "residual":
+            if action.shape != (len(self.residual_names),):
+                raise ValueError(f"residual action must have {len(self.residual_names)} values, got {action.shape}")
+            residual = np.clip(action, -1.0, 1.0).reshape(1, -1)
+            self._prev_delta_p[:] = self._delta_p
+            self._delta_p[:] = self.kernel.residual_scale * np.asarray(self.kernel.residual_nominal) * residual[0]
+        elif self.mode == "direct":
+            if action.shape != (18,):
+                raise ValueError(f"direct action must have 18 excitations, got {action.shape}")
+            excitation = np.nan_to_num(action, nan=0.0)
+        prev_excitation = walker.excitation.copy()
+        alive = True
+        for _ in range(self.frame_skip):
+            alive = walker.control_step(residual=residual, excitation=excitation)
+            if not alive:
+                break
+        self._steps += 1
+        error = walker.error
+        terminated = not alive
+        truncated = (not terminated) and self._steps >= self._max_steps
+        if error is not None:
+            obs = self._obs.copy()  # the last good observation
+            terms = {t: 0.0 for t in TERMS}
+        else:
+            obs = self._observation()
+            terms = self._reward_terms(prev_excitation)
+        reward = float(sum(terms.values()))
+        info = self._info(terms)
+        if terminated:
+            info["stop_reason"] = walker.stop_reason()
+        if error is not None:
+            info["error"] = error
+        return obs, reward, terminated, truncated, info
+
+    def _reward_terms(self, prev_excitation: np.ndarray) -> dict[str, float]:
+        w = self.walker
+        com, comv = w.com()
+        d, h = w.data, w.h
+        return reward_terms(
+            self.weights, vx=float(comv[0]), target_speed=self.target_speed, contact_load=w.contact_load(),
+            excitation=w.excitation, prev_excitation=prev_excitation, activation=w.activations(),
+            action_dim=self.action_dim, limit_torques=w.limit_torques(), pitch=float(d.qpos[h.tilt_q]),
+            pitch_rate=float(d.qvel[h.tilt_v]), vy=float(comv[1]),
+            delta_p=self._delta_p if self.mode == "residual" else None,
+            prev_delta_p=self._prev_delta_p if self.mode == "residual" else None)
+
+    def _info(self, terms: dict[str, float]) -> dict[str, Any]:
+        w = self.walker
+        com, comv = w.com()
+        info: dict[str, Any] = {f"reward/{k}": v for k, v in terms.items()}
+        info.update(time=w.time, speed=float(comv[0]), com_height=float(com[1]),
+                    distance=float(com[0]) - getattr(self, "_distance_start", float(com[0])),
+                    phase=tuple(int(p) for p in w.phase[0]))
+        return info
+
+    def _observation(self) -> np.ndarray:
+        w = self.walker
+        d, h, s = w.data, w.h, w.sensors
+        o = self._obs
+        o[0:18] = s["length"][0]
+        o[18:36] = s["velocity"][0]
+        o[36:54] = s["force"][0]
+        o[54:72] = w.excitation
+        tilt = d.qpos[h.tilt_q]
+        o[72:76] = (math.cos(tilt / 2), 0.0, 0.0, math.sin(tilt / 2))  # rotation about the figures' +z axis
+        o[76:79] = (0.0, 0.0, d.qvel[h.tilt_v])
+        o[79:85] = h.feet_relative_positions(d)
+        o[85:94] = d.qpos[h.qpos_index]
+        o[86] = 0.0  # forward position removed, as in the reference gym
+        o[94:103] = d.qvel[h.qvel_index]
+        o[103:121] = d.act[:18]
+        return o.copy()
+
+    # ------------------------------------------------------------------ extras
+    def trajectory(self, meta: dict | None = None):
+        """The recorded run as a Trajectory (needs record=True)."""
+        if self.recorder is None:
+            raise RuntimeError("create the env with record=True to record trajectories")
+        base = {"body_weight_N": self.walker.h.body_weight, "target_speed": self.target_speed,
+                "mode": self.mode, "control_dt": self.walker.control_dt}
+        base.update(meta or {})
+        return self.recorder.trajectory(base)
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            from .render import WalkerRenderer
+
+            self._renderer = WalkerRenderer(self.walker, *self.render_size)
+        return self._renderer.frame()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+__all__ = ["H0918WalkEnv", "OBS_LAYOUT", "OBS_DIM", "MODES", "COORDINATES", "MUSCLES", "compile_controller"]

@@ -1,0 +1,95 @@
+"""The five-phase gait state machine per leg (SCONE's GaitStateController, reference h0918.md §8).
+
+Phases are matched by exact enum value, never by name substrings. Both legs' signals are computed first,
+then each leg's transition is decided from those signals (not from the other leg's new phase).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+
+class GaitPhase(IntEnum):
+    EARLY_STANCE = 0
+    LATE_STANCE = 1
+    LIFTOFF = 2
+    SWING = 3
+    LANDING = 4
+    UNKNOWN = -1
+
+
+@dataclass
+class GaitThresholds:
+    """Thresholds of the state machine; loads in body weights, positions in leg lengths."""
+
+    stance_load_threshold: float = 0.1
+    swing_load_threshold: float | None = None  # None: same as the stance threshold
+    late_stance_threshold: float = 0.0
+    liftoff_threshold: float = -1.0
+    landing_threshold: float = 0.0
+
+    @classmethod
+    def from_mapping(cls, values: dict) -> GaitThresholds:
+        known = {k: values[k] for k in cls.__dataclass_fields__ if k in values}
+        return cls(**known)
+
+
+class GaitStateMachine:
+    """Phase per leg (index 0 = right, 1 = left), updated once per control step."""
+
+    def __init__(self, thresholds: GaitThresholds, leg_length: float):
+        self.thresholds = thresholds
+        self.leg_length = leg_length
+        self.phase = [GaitPhase.UNKNOWN, GaitPhase.UNKNOWN]
+
+    def reset(self) -> None:
+        self.phase = [GaitPhase.UNKNOWN, GaitPhase.UNKNOWN]
+
+    def update(self, load: tuple[float, float], sag: tuple[float, float]) -> list[GaitPhase]:
+        """Advance both legs. `load` = per-leg ground load / body weight; `sag` = foot x − pelvis COM x (m)."""
+        t = self.thresholds
+        swing_threshold = t.stance_load_threshold if t.swing_load_threshold is None else t.swing_load_threshold
+        length = self.leg_length
+        stance_ok = [load[i] > t.stance_load_threshold for i in (0, 1)]
+        swing_ok = [load[i] <= swing_threshold for i in (0, 1)]
+        late_ok = [sag[i] < t.late_stance_threshold * length for i in (0, 1)]
+        liftoff_ok = [sag[i] < t.liftoff_threshold * length for i in (0, 1)]
+        landing_ok = [sag[i] > t.landing_threshold * length for i in (0, 1)]
+        new = list(self.phase)
+        for i in (0, 1):
+            j = 1 - i
+            other_loaded_and_ahead = stance_ok[j] and sag[i] < sag[j]  # this foot is behind the loaded other foot
+            phase = self.phase[i]
+            if phase == GaitPhase.UNKNOWN:
+                if stance_ok[i]:
+                    if other_loaded_and_ahead:
+                        phase = GaitPhase.LIFTOFF
+                    elif late_ok[i]:
+                        phase = GaitPhase.LATE_STANCE
+                    else:
+                        phase = GaitPhase.EARLY_STANCE
+                else:
+                    phase = GaitPhase.LANDING if landing_ok[i] else GaitPhase.SWING
+            elif phase == GaitPhase.EARLY_STANCE:
+                if other_loaded_and_ahead:
+                    phase = GaitPhase.LIFTOFF
+                elif late_ok[i]:
+                    phase = GaitPhase.LATE_STANCE
+            elif phase == GaitPhase.LATE_STANCE:
+                if other_loaded_and_ahead or liftoff_ok[i]:
+                    phase = GaitPhase.LIFTOFF
+            elif phase == GaitPhase.LIFTOFF:
+                if swing_ok[i]:
+                    phase = GaitPhase.SWING
+            elif phase == GaitPhase.SWING:
+                if stance_ok[i] and sag[i] > sag[j]:
+                    phase = GaitPhase.EARLY_STANCE
+                elif not stance_ok[i] and landing_ok[i]:
+                    phase = GaitPhase.LANDING
+            elif phase == GaitPhase.LANDING:
+                if stance_ok[i]:
+                    phase = GaitPhase.EARLY_STANCE
+            new[i] = phase
+        self.phase = new
+        return new

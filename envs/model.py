@@ -1,0 +1,186 @@
+"""The H0918 MuJoCo model: named index arrays and the per-step readings the controller and the env need.
+
+Plain `MjModel`/`MjData`, no hidden state: `H0918` holds the model, precomputed index arrays and the muscle
+figures; every reading takes the `MjData` it reads. MuJoCo is z-up; readings are returned in the figures'
+frame (x forward, y up), so `com_pos()[1]` is the height.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+ASSETS = Path(__file__).parent / "assets"
+MODEL_XML = ASSETS / "h0918.xml"
+FIGURES_JSON = ASSETS / "h0918_figures.json"
+
+MUSCLE_STEMS = ("hamstrings", "bifemsh", "glut_max", "iliopsoas", "rect_fem", "vasti", "gastroc", "soleus", "tib_ant")
+MUSCLES = tuple(f"{m}_{s}" for s in ("r", "l") for m in MUSCLE_STEMS)
+COORDINATES = (  # the observation's and the .sto's order (the figures' coordinate names)
+    "pelvis_tilt", "pelvis_tx", "pelvis_ty",
+    "hip_flexion_r", "knee_angle_r", "ankle_angle_r",
+    "hip_flexion_l", "knee_angle_l", "ankle_angle_l",
+)
+LEG_DOFS = COORDINATES[3:]
+GRAVITY = 9.80665
+
+# De Groote et al. 2016 tendon force-strain curve, inverted: strain of a tendon carrying normalized force f.
+_TENDON_C1, _TENDON_C2, _TENDON_C3, _TENDON_KT = 0.2, 0.995, 0.25, 35.0
+
+
+def tendon_strain(force_norm: np.ndarray) -> np.ndarray:
+    """Tendon strain at normalized tendon force F/Fmax (De Groote 2016 curve; 4.7 % at F = Fmax)."""
+    f = np.maximum(force_norm, 0.0)
+    return np.maximum(_TENDON_C2 + np.log((f + _TENDON_C3) / _TENDON_C1) / _TENDON_KT - 1.0, 0.0)
+
+
+@dataclass(frozen=True)
+class MuscleFigures:
+    """Hill parameters per muscle, in MUSCLES order (arrays of 18)."""
+
+    max_isometric_force: np.ndarray
+    optimal_fiber_length: np.ndarray
+    tendon_slack_length: np.ndarray
+    pennation_angle: np.ndarray
+
+
+def load_figures() -> dict:
+    return json.loads(FIGURES_JSON.read_text())
+
+
+class H0918:
+    """Index arrays and readings for the planar 18-muscle model. One instance serves many `MjData`."""
+
+    def __init__(self, xml_path: str | Path = MODEL_XML):
+        self.model = mujoco.MjModel.from_xml_path(str(xml_path))
+        m = self.model
+        figures = load_figures()
+        muscles = figures["muscles"]
+        self.figures = figures
+        self.muscles = MuscleFigures(
+            *(np.array([muscles[name][key] for name in MUSCLES]) for key in
+              ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length", "pennation_angle"))
+        )
+        self.muscle_actuators = np.array([m.actuator(name).id for name in MUSCLES])
+        if not np.array_equal(self.muscle_actuators, np.arange(18)):
+            raise ValueError("the model's first 18 actuators must be the muscles in MUSCLES order")
+        self.muscle_tendons = np.array([m.tendon(name).id for name in MUSCLES])
+        self.qpos_index = np.array([m.jnt_qposadr[m.joint(c).id] for c in COORDINATES])
+        self.qvel_index = np.array([m.jnt_dofadr[m.joint(c).id] for c in COORDINATES])
+        self.leg_qpos = self.qpos_index[3:]
+        self.leg_qvel = self.qvel_index[3:]
+        self.tilt_q, self.tx_q, self.ty_q = (int(i) for i in self.qpos_index[:3])
+        self.tilt_v, self.tx_v, self.ty_v = (int(i) for i in self.qvel_index[:3])
+        # soft limit actuators: for each leg DOF one lower and one upper one-sided spring
+        self.limit_actuators = np.array(
+            [[m.actuator(f"limit_{b}_{dof}").id for b in ("lo", "hi")] for dof in LEG_DOFS])
+        self.hard_limit_sensors = np.array([m.sensor(f"hardlimit_{dof}").adr[0] for dof in LEG_DOFS])
+        self._com_adr = int(m.sensor("com_pos").adr[0])
+        self._comv_adr = int(m.sensor("com_vel").adr[0])
+        self.body = {name: m.body(name).id for name in
+                     ("pelvis", "torso", "femur_r", "tibia_r", "calcn_r", "femur_l", "tibia_l", "calcn_l")}
+        self.foot_geoms = {side: {m.geom(f"{side}_heel").id, m.geom(f"{side}_toe").id} for side in ("r", "l")}
+        self.geom_side = {g: i for i, side in enumerate(("r", "l")) for g in self.foot_geoms[side]}
+        self.contact_spheres = [m.geom(n).id for n in ("r_heel", "r_toe", "l_heel", "l_toe")]
+        self.total_mass = float(m.body_subtreemass[0])
+        self.body_weight = self.total_mass * GRAVITY
+        self.nominal_force = self.muscles.max_isometric_force.copy()
+        cos_a = np.cos(self.muscles.pennation_angle)
+        # constant-pennation mapping: l_fiber = (l_mtu − l_slack) / cos α0 (see docs/MODEL.md)
+        self._fiber_per_mtu = 1.0 / (self.muscles.optimal_fiber_length * cos_a)
+        self._cos_pennation = cos_a
+        self.leg_length = 0.396 + 0.43  # hip→knee + knee→ankle (§1 segment lengths)
+
+    # ------------------------------------------------------------------ muscles
+    def muscle_force_scale(self) -> np.ndarray:
+        """Current Fmax per muscle (N), weakness included: the MuJoCo force divided by cos α0."""
+        return self.model.actuator_gainprm[:18, 2] / self._cos_pennation
+
+    def set_strength(self, scale: np.ndarray) -> None:
+        """Scale each muscle's Fmax (1 = nominal); both the active and the passive force follow."""
+        force = self.nominal_force * self._cos_pennation * np.asarray(scale, dtype=float)
+        self.model.actuator_gainprm[:18, 2] = force
+        self.model.actuator_biasprm[:18, 2] = force
+
+    def muscle_sensors(self, data: mujoco.MjData, out_length: np.ndarray, out_velocity: np.ndarray,
+                       out_force: np.ndarray) -> None:
+        """Normalized fiber length (tendon-strain corrected), lengthening velocity (l_opt/s) and force F/Fmax."""
+        np.divide(data.actuator_force[:18], self.model.actuator_gainprm[:18, 2], out=out_force)
+        np.negative(out_force, out=out_force)  # MuJoCo muscle forces are negative (pulling)
+        out_force *= self._cos_pennation  # tendon force / Fmax
+        mtu = data.actuator_length[:18]
+        slack = self.muscles.tendon_slack_length * (1.0 + tendon_strain(out_force))
+        np.multiply(mtu - slack, self._fiber_per_mtu, out=out_length)
+        np.multiply(data.actuator_velocity[:18], self._fiber_per_mtu, out=out_velocity)
+
+    def rigid_fiber_length(self, data: mujoco.MjData) -> np.ndarray:
+        """Normalized fiber length as MuJoCo's rigid-tendon muscle sees it (no strain correction)."""
+        return (data.actuator_length[:18] - self.muscles.tendon_slack_length) * self._fiber_per_mtu
+
+    # ------------------------------------------------------------------ body
+    def limit_torques(self, data: mujoco.MjData) -> np.ndarray:
+        """Joint-limit torque per leg DOF (N·m): the soft-limit springs plus any hard-range constraint force."""
+        soft = data.actuator_force[self.limit_actuators].sum(axis=1)
+        return soft + data.sensordata[self.hard_limit_sensors]
+
+    def foot_forces(self, data: mujoco.MjData) -> np.ndarray:
+        """Ground reaction force on each foot in the figures' frame: array (2, 2) = [[Fx_r, Fy_r], [Fx_l, Fy_l]] (N)."""
+        out = np.zeros((2, 2))
+        wrench = np.zeros(6)
+        for i in range(data.ncon):
+            contact = data.contact[i]
+            side = self.geom_side.get(contact.geom2)
+            sign = 1.0
+            if side is None:
+                side = self.geom_side.get(contact.geom1)
+                sign = -1.0
+                if side is None:
+                    continue
+            mujoco.mj_contactForce(self.model, data, i, wrench)
+            # the contact frame's rows are the normal and two tangents; force on geom2 = frame^T f
+            world = contact.frame.reshape(3, 3).T @ wrench[:3]
+            out[side, 0] += sign * world[0]
+            out[side, 1] += sign * world[2]
+        return out
+
+    def com(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """Whole-body centre of mass position and velocity, figure frame (x, y), from the model's
+        subtreecom/subtreelinvel sensors on the pelvis (the root of every moving body)."""
+        s = data.sensordata
+        return np.array([s[self._com_adr], s[self._com_adr + 2]]), np.array([s[self._comv_adr], s[self._comv_adr + 2]])
+
+    def torso_com_height(self, data: mujoco.MjData) -> float:
+        return float(data.xipos[self.body["torso"], 2])
+
+    def sagittal_foot_offsets(self, data: mujoco.MjData) -> tuple[float, float]:
+        """Foot (calcn COM) x minus pelvis COM x, right and left (m): the gait state machine's 'sag' signal."""
+        px = data.xipos[self.body["pelvis"], 0]
+        return (float(data.xipos[self.body["calcn_r"], 0] - px), float(data.xipos[self.body["calcn_l"], 0] - px))
+
+    def feet_relative_positions(self, data: mujoco.MjData) -> np.ndarray:
+        """calcn_l COM − pelvis COM, then calcn_r COM − pelvis COM, figure frame (x, y, z): 6 values."""
+        p = data.xipos[self.body["pelvis"]]
+        out = np.empty(6)
+        for k, name in enumerate(("calcn_l", "calcn_r")):
+            d = data.xipos[self.body[name]] - p
+            out[3 * k:3 * k + 3] = (d[0], d[2], -d[1])
+        return out
+
+    def lowest_contact_height(self, data: mujoco.MjData) -> float:
+        """Height of the lowest point of the four contact spheres (m), after mj_kinematics."""
+        radius = self.model.geom_size[self.contact_spheres, 0]
+        return float(np.min(data.geom_xpos[self.contact_spheres, 2] - radius))
+
+    @cached_property
+    def coordinate_ranges(self) -> np.ndarray:
+        out = np.zeros((9, 2))
+        for k, name in enumerate(COORDINATES):
+            j = self.model.joint(name)
+            out[k] = j.range if self.model.jnt_limited[j.id] else (-math.inf, math.inf)
+        return out

@@ -1,0 +1,53 @@
+"""Per-control-step recording of a walker run, exported as a `reflexdsl.trajectory.Trajectory` (.sto / .npz)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from reflexdsl.trajectory import Trajectory
+
+from .model import COORDINATES, LEG_DOFS, MUSCLES
+
+
+class Recorder:
+    """Collects one row per control step, taken just before the physics integrates that step."""
+
+    def __init__(self, residual_names: tuple[str, ...] = ()):
+        self.residual_names = tuple(residual_names)
+        self.clear()
+
+    def clear(self) -> None:
+        self.rows: list[np.ndarray] = []
+
+    @property
+    def names(self) -> list[str]:
+        names = list(COORDINATES) + [f"{c}_u" for c in COORDINATES]
+        names += ["com_pos_x", "com_pos_y", "com_vel_x", "com_vel_y", "grf_r_x", "grf_r_y", "grf_l_x", "grf_l_y",
+                  "phase_r", "phase_l", "push_force"]
+        for kind in ("excitation", "activation", "force"):
+            names += [f"{m}.{kind}" for m in MUSCLES]
+        names += [f"limit_torque.{dof}" for dof in LEG_DOFS]
+        names += [f"residual.{r}" for r in self.residual_names]
+        return names
+
+    def record(self, walker, residual: np.ndarray | None) -> None:
+        h, d = walker.h, walker.data
+        com, comv = h.com(d)
+        row = np.concatenate([
+            [walker.time],
+            d.qpos[h.qpos_index], d.qvel[h.qvel_index],
+            com, comv,
+            walker.foot_force.reshape(-1),
+            walker.phase[0],
+            [-d.xfrc_applied[walker.torso, 0]],
+            walker.excitation, d.act[:18], -d.actuator_force[:18],
+            h.limit_torques(d),
+            (np.asarray(residual).reshape(-1) if residual is not None else np.zeros(len(self.residual_names))),
+        ])
+        self.rows.append(row)
+
+    def trajectory(self, meta: dict | None = None) -> Trajectory:
+        names = self.names
+        data = np.array(self.rows) if self.rows else np.zeros((0, len(names) + 1))
+        columns = {n: data[:, k + 1] for k, n in enumerate(names)}
+        return Trajectory(data[:, 0], columns, dict(meta or {}))

@@ -1,0 +1,72 @@
+"""The paper's reward (§3.5), every term reported separately.
+
+r = w_v r_v − λ_grf c_grf − λ_e c_e − λ_m c_m − λ_q c_q − λ_θ c_θ − λ_θ̇ c_θ̇ − λ_com c_com − λ_Δp c_Δp
+
+The five terms shared with the reference gym (sconegym H0918) use its coefficients; the four the paper adds have
+no published coefficients, so ours are documented choices sized to cost about 1 % of the speed reward at typical
+deviations (θ − θ* ≈ 0.1 rad, θ̇ ≈ 0.5 rad/s, v_y ≈ 0.2 m/s, a residual change of 0.5).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+TERMS = ("speed", "grf", "excitation_change", "muscle_count", "joint_limit", "pitch", "pitch_rate",
+         "vertical_com_velocity", "residual_change")
+
+
+@dataclass
+class RewardWeights:
+    speed: float = 10.0  # w_v (reference gym: vel_coeff 10)
+    grf: float = 0.07281  # λ_grf (reference gym registration; depRL's yaml uses 0.17281)
+    excitation_change: float = 0.097  # λ_e (smooth_coeff)
+    muscle_count: float = 1.57929  # λ_m (nmuscle_coeff)
+    joint_limit: float = 0.1307  # λ_q (joint_limit_coeff)
+    pitch: float = 10.0  # λ_θ (ours)
+    pitch_rate: float = 0.5  # λ_θ̇ (ours)
+    vertical_com_velocity: float = 2.0  # λ_com (ours)
+    residual_change: float = 5.0  # λ_Δp (ours)
+    grf_threshold_bw: float = 1.2  # c_grf = [L_c − 1.2]_+
+    activation_threshold: float = 0.15  # c_m counts muscles with activation above this
+    target_pitch: float = -0.105  # θ* (rad): the controller's trunk target, about 6° forward lean
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_mapping(cls, values: dict) -> RewardWeights:
+        unknown = sorted(set(values) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise ValueError(f"unknown reward coefficient(s): {', '.join(unknown)}; known: "
+                             f"{', '.join(cls.__dataclass_fields__)}")
+        return cls(**{k: float(v) for k, v in values.items()})
+
+
+def speed_reward(vx: float, target: float) -> float:
+    """r_v = exp(−(v − v*)²) below the target, 1 at or above it."""
+    return 1.0 if vx >= target else math.exp(-((vx - target) ** 2))
+
+
+def reward_terms(w: RewardWeights, *, vx: float, target_speed: float, contact_load: float,
+                 excitation: np.ndarray, prev_excitation: np.ndarray, activation: np.ndarray, action_dim: int,
+                 limit_torques: np.ndarray, pitch: float, pitch_rate: float, vy: float,
+                 delta_p: np.ndarray | None, prev_delta_p: np.ndarray | None) -> dict[str, float]:
+    """Each term already multiplied by its signed coefficient; the reward is their sum."""
+    n = excitation.shape[0]
+    terms = {
+        "speed": w.speed * speed_reward(vx, target_speed),
+        "grf": -w.grf * max(0.0, contact_load - w.grf_threshold_bw),
+        "excitation_change": -w.excitation_change * float(np.sum((excitation - prev_excitation) ** 2)) / n,
+        "muscle_count": -w.muscle_count * float(np.count_nonzero(activation > w.activation_threshold)) / action_dim,
+        "joint_limit": -w.joint_limit * float(np.mean(np.abs(limit_torques))),
+        "pitch": -w.pitch * (pitch - w.target_pitch) ** 2,
+        "pitch_rate": -w.pitch_rate * pitch_rate ** 2,
+        "vertical_com_velocity": -w.vertical_com_velocity * vy ** 2,
+        "residual_change": 0.0,
+    }
+    if delta_p is not None and prev_delta_p is not None and delta_p.size:
+        terms["residual_change"] = -w.residual_change * float(np.sum((delta_p - prev_delta_p) ** 2)) / 4.0
+    return terms

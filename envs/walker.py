@@ -1,0 +1,260 @@
+"""The reflex walker: MuJoCo physics, sensors, delay-buffered reflex kernel and gait phases in one control loop.
+
+One `Walker` drives one `MjData`. A control step (5 ms by default) reads the sensors, advances the gait state
+machine, asks the compiled kernel (or the caller, in direct mode) for the 18 excitations, and integrates
+`substeps` physics steps. The Gymnasium env and the optimizer both run this loop; neither re-implements it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from .gait_phase import GaitStateMachine, GaitThresholds
+from .model import COORDINATES, MUSCLES, H0918
+from .recorder import Recorder
+
+FALL_COM_HEIGHT = 0.5  # m: whole-body COM below this is a fall (the reference gym's min_com_height)
+FALL_TORSO_HEIGHT = 0.9  # m: torso COM below this is a fall (the reference gym's min_head_height)
+MAX_ABS_QVEL = 1e3  # rad/s or m/s: anything faster is an exploded simulation
+_BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
+@dataclass
+class Push:
+    """A backward force pulse on the torso COM (the paper's §4.5): `force_N` for `duration_s` from `start_s`,
+    repeated every `period_s` when given."""
+
+    force_N: float
+    start_s: float = 3.0
+    duration_s: float = 0.1
+    period_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (self.force_N >= 0 and math.isfinite(self.force_N)):
+            raise ValueError(f"push force must be a non-negative number of newtons, got {self.force_N}")
+        if self.start_s < 0 or self.duration_s <= 0:
+            raise ValueError("push start must be >= 0 s and duration > 0 s")
+        if self.period_s is not None and self.period_s <= self.duration_s:
+            raise ValueError("push period must be longer than its duration")
+
+    def active(self, t: float) -> bool:
+        if t < self.start_s:
+            return False
+        since = t - self.start_s
+        if self.period_s is not None:
+            since = math.fmod(since, self.period_s)
+        return since < self.duration_s
+
+
+@dataclass
+class InitialState:
+    """The walking initial state (InitStateH0918Gait10ActA) and how a reset perturbs it."""
+
+    offsets: dict[str, float] = field(default_factory=dict)  # rad, added to position coordinates
+    pelvis_height_offset: float = 0.0  # m, added to "feet just touching"
+    position_noise: float = 0.0  # rad, std of Gaussian noise on leg/pelvis-tilt positions
+    velocity_noise: float = 0.0  # rad/s (and m/s), std of Gaussian noise on velocities
+    swap_legs: bool = False  # start with the left leg in stance instead of the right
+    velocity_offsets: dict[str, float] = field(default_factory=dict)  # added to velocities (rad/s, m/s)
+
+    def __post_init__(self) -> None:
+        unknown = sorted(set(self.offsets) - set(COORDINATES[3:]) - {"pelvis_tilt"})
+        unknown += sorted(set(self.velocity_offsets) - set(COORDINATES))
+        if unknown:
+            raise ValueError(f"unknown initial-state offset coordinate(s): {', '.join(unknown)}")
+
+
+def _swap(names: tuple[str, ...], values: np.ndarray) -> np.ndarray:
+    index = {n: k for k, n in enumerate(names)}
+    out = values.copy()
+    for k, n in enumerate(names):
+        if n.endswith("_r"):
+            out[k], out[index[n[:-2] + "_l"]] = values[index[n[:-2] + "_l"]], values[k]
+    return out
+
+
+class Walker:
+    """Physics + reflex control loop for one walker.
+
+    `kernel` is a compiled reflexdsl kernel (n_envs = 1), or None when the caller supplies the excitations
+    (direct mode); `gait` overrides the gait thresholds, which otherwise follow the kernel's settings.
+    """
+
+    def __init__(self, kernel, *, control_dt: float = 0.005, weakness: dict[str, float] | None = None,
+                 pushes: list[Push] | tuple[Push, ...] = (), model: H0918 | None = None,
+                 gait: GaitThresholds | None = None):
+        self.h = model or H0918()
+        self.model = self.h.model
+        self.data = mujoco.MjData(self.model)
+        self.kernel = kernel
+        if kernel is not None and tuple(kernel.muscles) != MUSCLES:
+            raise ValueError("the kernel's muscle order differs from the model's")
+        if kernel is not None and abs(kernel.dt - control_dt) > 1e-12:
+            raise ValueError(f"kernel compiled for dt = {kernel.dt} s, walker control step is {control_dt} s")
+        self.control_dt = control_dt
+        substeps = control_dt / self.model.opt.timestep
+        if abs(substeps - round(substeps)) > 1e-9:
+            raise ValueError("the control step must be a whole number of physics steps")
+        self.substeps = int(round(substeps))
+        strength = np.ones(18)
+        for name, scale in (weakness or {}).items():
+            if name not in MUSCLES:
+                raise ValueError(f"unknown muscle {name!r}")
+            strength[MUSCLES.index(name)] = scale
+        self.strength = strength
+        self.h.set_strength(strength)
+        self.pushes = list(pushes)
+        self.torso = self.h.body["torso"]
+        if gait is None:
+            gait = GaitThresholds.from_mapping(dict(kernel.gait)) if kernel is not None else GaitThresholds()
+        self.gait = GaitStateMachine(gait, self.h.leg_length)
+        # preallocated sensor arrays, shaped (1, ·) for the batched kernel
+        self.sensors = {
+            "length": np.zeros((1, 18)), "velocity": np.zeros((1, 18)), "force": np.zeros((1, 18)),
+            "trunk_pitch": np.zeros(1), "trunk_pitch_rate": np.zeros(1),
+            "dof_pos": np.zeros((1, 6)), "dof_vel": np.zeros((1, 6)),
+        }
+        self.phase = np.zeros((1, 2), dtype=np.int64)
+        self.excitation = np.zeros(18)
+        self.prev_excitation = np.zeros(18)
+        self.foot_force = np.zeros((2, 2))
+        self.push_active = False
+        self.time = 0.0
+        self.error: str | None = None
+        self.recorder: Recorder | None = None
+        self._warning_counts = np.zeros(len(_BAD_WARNINGS), dtype=np.int64)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, init: InitialState | None = None, target_speed: float = 1.2,
+              rng: np.random.Generator | None = None) -> None:
+        init = init or InitialState()
+        m, d, h = self.model, self.data, self.h
+        mujoco.mj_resetData(m, d)
+        state = h.figures["init_state_H0918Gait10ActA"]
+        q = np.array([state["values"][c] for c in COORDINATES])
+        qd = np.array([state["velocities"][c] for c in COORDINATES])
+        act = np.array([state["activations"][n] for n in MUSCLES])
+        if init.swap_legs:
+            q, qd, act = _swap(COORDINATES, q), _swap(COORDINATES, qd), _swap(MUSCLES, act)
+        for name, offset in init.offsets.items():
+            q[COORDINATES.index(name)] += offset
+        if rng is not None and (init.position_noise > 0 or init.velocity_noise > 0):
+            noisy = [0] + list(range(3, 9))  # pelvis tilt and the leg angles; never the pelvis translations
+            q[noisy] += rng.normal(0.0, init.position_noise, len(noisy))
+            qd += rng.normal(0.0, init.velocity_noise, 9)
+        qd[1] = target_speed
+        for name, offset in init.velocity_offsets.items():
+            qd[COORDINATES.index(name)] += offset
+        q[1] = 0.0
+        q[2] = 0.0
+        d.qpos[h.qpos_index] = q
+        d.qvel[h.qvel_index] = qd
+        mujoco.mj_kinematics(m, d)
+        # "feet just touching": lift the pelvis until the lowest contact sphere rests on the ground
+        d.qpos[h.ty_q] = -h.lowest_contact_height(d) + init.pelvis_height_offset
+        d.act[:18] = act
+        d.ctrl[:18] = act
+        mujoco.mj_forward(m, d)
+        self.time = 0.0
+        self.error = None
+        self.excitation[:] = act
+        self.prev_excitation[:] = act
+        self._warning_counts[:] = [d.warning[w].number for w in _BAD_WARNINGS]
+        if self.kernel is not None:
+            self.kernel.reset()
+            self.gait.thresholds = GaitThresholds.from_mapping(dict(self.kernel.gait))
+        self.gait.reset()
+        self._read_sensors()
+        if self.recorder is not None:
+            self.recorder.clear()
+
+    # ------------------------------------------------------------------ loop
+    def _read_sensors(self) -> None:
+        h, d, s = self.h, self.data, self.sensors
+        h.muscle_sensors(d, s["length"][0], s["velocity"][0], s["force"][0])
+        s["trunk_pitch"][0] = d.qpos[h.tilt_q]
+        s["trunk_pitch_rate"][0] = d.qvel[h.tilt_v]
+        s["dof_pos"][0] = d.qpos[h.leg_qpos]
+        s["dof_vel"][0] = d.qvel[h.leg_qvel]
+        self.foot_force = h.foot_forces(d)
+
+    def _update_phase(self) -> None:
+        bw = self.h.body_weight
+        ff = self.foot_force
+        load = (math.hypot(ff[0, 0], ff[0, 1]) / bw, math.hypot(ff[1, 0], ff[1, 1]) / bw)
+        phases = self.gait.update(load, self.h.sagittal_foot_offsets(self.data))
+        self.phase[0, 0] = phases[0]
+        self.phase[0, 1] = phases[1]
+
+    def control_step(self, residual: np.ndarray | None = None, excitation: np.ndarray | None = None) -> bool:
+        """Advance one control step. Returns False (and sets `error` or leaves it None on a fall) when the
+        episode must end: a fall is reported by `fallen()`, a numerical failure by `error`."""
+        d = self.data
+        self._update_phase()
+        self.prev_excitation[:] = self.excitation
+        if excitation is not None:
+            np.clip(excitation, 0.0, 1.0, out=self.excitation)
+        else:
+            u = self.kernel.step(self.sensors, self.phase, residual)
+            self.excitation[:] = u[0]
+        d.ctrl[:18] = self.excitation
+        self._apply_pushes()
+        if self.recorder is not None:
+            self.recorder.record(self, residual)
+        mujoco.mj_step(self.model, d, nstep=self.substeps)
+        self.time += self.control_dt
+        if not self._healthy():
+            return False
+        self._read_sensors()
+        return not self.fallen()
+
+    def _apply_pushes(self) -> None:
+        active = any(p.active(self.time) for p in self.pushes)
+        force = sum(p.force_N for p in self.pushes if p.active(self.time))
+        self.data.xfrc_applied[self.torso, 0] = -force  # backward (−x) on the torso COM
+        self.push_active = active
+
+    def _healthy(self) -> bool:
+        d = self.data
+        counts = [d.warning[w].number for w in _BAD_WARNINGS]
+        for k, w in enumerate(_BAD_WARNINGS):
+            if counts[k] > self._warning_counts[k]:
+                self.error = f"simulation became unstable at t = {self.time:.3f} s ({w.name})"
+                return False
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.abs(d.qvel) < MAX_ABS_QVEL)):
+            self.error = f"simulation exploded at t = {self.time:.3f} s (non-finite or runaway state)"
+            return False
+        return True
+
+    # ------------------------------------------------------------------ readings
+    def fallen(self) -> bool:
+        com, _ = self.h.com(self.data)
+        return bool(com[1] < FALL_COM_HEIGHT or self.h.torso_com_height(self.data) < FALL_TORSO_HEIGHT)
+
+    def stop_reason(self) -> str:
+        if self.error:
+            return self.error
+        if self.fallen():
+            com, _ = self.h.com(self.data)
+            if com[1] < FALL_COM_HEIGHT:
+                return f"fell: COM height {com[1]:.2f} m < {FALL_COM_HEIGHT} m"
+            return f"fell: torso COM height {self.h.torso_com_height(self.data):.2f} m < {FALL_TORSO_HEIGHT} m"
+        return "completed"
+
+    def com(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.h.com(self.data)
+
+    def contact_load(self) -> float:
+        """Total ground contact force over body weight (the reward's L_c)."""
+        ff = self.foot_force
+        return (math.hypot(ff[0, 0], ff[0, 1]) + math.hypot(ff[1, 0], ff[1, 1])) / self.h.body_weight
+
+    def limit_torques(self) -> np.ndarray:
+        return self.h.limit_torques(self.data)
+
+    def activations(self) -> np.ndarray:
+        return self.data.act[:18]

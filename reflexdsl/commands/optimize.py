@@ -1,0 +1,91 @@
+"""`reflexdsl optimize`: CMA-ES over a topology's reflex parameters and initial-state offsets."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+from reflexdsl.errors import UserError
+
+EXAMPLES = """examples:
+  reflexdsl optimize topologies/h0918_rs2.reflex --speed 1.2 --generations 300 --out topologies/h0918_rs2.speed1.2.params.json
+  reflexdsl optimize topologies/h0918_rs2.reflex --speed 1.2 --generations 600 --resume --out ...   # continue
+  reflexdsl optimize topologies/h0918_rs2.reflex --speed 1.0 --init topologies/h0918_rs2.speed1.2.params.json --out ...
+  reflexdsl optimize topologies/h0918_rs2.reflex --backend ray --workers 8 --out ...   # pip install '.[ray]'
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "optimize", help="CMA-ES optimization of reflex parameters for walking at a target speed",
+        description="Optimize a topology's tunable parameters (bounds and initial std from its literals) plus "
+                    "the initial-state offsets with CMA-ES, so the reflex walker walks at --speed. A checkpoint "
+                    "is written every generation; Ctrl-C saves before exiting; --resume continues.",
+        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("topology", help="a .reflex topology file")
+    p.add_argument("--speed", type=float, required=True, help="target walking speed, m/s")
+    p.add_argument("--out", required=True, help="parameter file to write (FILE.params.json)")
+    p.add_argument("--generations", type=int, default=300, help="total generations (default 300)")
+    p.add_argument("--popsize", type=int, help="population size (default: CMA's 4 + 3 ln n)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel evaluations (default: all cores)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local", help="local process pool or Ray")
+    p.add_argument("--ray-address", help="address of an existing Ray cluster (default: start a local one)")
+    p.add_argument("--sigma", type=float, default=1.0, help="initial step size in literal stds (default 1)")
+    p.add_argument("--seed", type=int, default=1, help="CMA seed (default 1)")
+    p.add_argument("--episode", type=float, default=10.0, help="episode length while optimizing, s (default 10)")
+    p.add_argument("--initial-states", type=int, default=3, help="initial states per candidate (default 3)")
+    p.add_argument("--init", help="start from this parameter file instead of the topology's literals")
+    p.add_argument("--weights", help="JSON object overriding objective weights, e.g. '{\"grf\": 20}'")
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint beside --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (for logs)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from reflexdsl.optimize.objective import ObjectiveWeights
+    from reflexdsl.optimize.search import OptimizeConfig, optimize
+
+    if not Path(args.topology).exists():
+        raise UserError(f"{args.topology}: no such topology file", exit_code=1)
+    if args.init and not Path(args.init).exists():
+        raise UserError(f"--init {args.init}: no such parameter file", exit_code=1)
+    if not args.out.endswith(".json"):
+        raise UserError(f"--out {args.out}: a parameter file ends in .json (e.g. NAME.speed1.2.params.json)")
+    if args.sigma <= 0:
+        raise UserError("--sigma must be positive")
+    if args.episode <= 1.0:
+        raise UserError("--episode must be longer than 1 s")
+    if args.initial_states < 1:
+        raise UserError("--initial-states must be at least 1")
+    weights = ObjectiveWeights()
+    if args.weights:
+        try:
+            overrides = json.loads(args.weights)
+            assert isinstance(overrides, dict)
+            weights = ObjectiveWeights(**{**weights.as_dict(), **{k: float(v) for k, v in overrides.items()}})
+        except (ValueError, AssertionError, TypeError) as exc:
+            raise UserError(f"--weights: {exc}", hint=f"known weights: {', '.join(weights.as_dict())}") from None
+    config = OptimizeConfig(topology=args.topology, out=args.out, speed=args.speed, generations=args.generations,
+                            popsize=args.popsize, workers=args.workers, backend=args.backend,
+                            ray_address=args.ray_address, sigma=args.sigma, seed=args.seed,
+                            duration_s=args.episode, n_initial_states=args.initial_states, init_params=args.init,
+                            resume=args.resume)
+    config.settings.weights = weights
+    try:
+        result = optimize(config, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"interrupted: checkpoint saved to {config.checkpoint_path}; best so far in {args.out}")
+        print("continue with the same command and --resume")
+        return 130
+    state = result["state"]
+    best = state["best"]
+    validated = result["validated"]
+    choice = validated[validated["choice"]]
+    print(f"generations   {state['generation']}  wall {state['wall_s']:.0f} s")
+    print(f"best cost     {best['cost']:.3f}  ({', '.join(f'{k} {v:.2f}' for k, v in best['terms'].items())})")
+    print(f"{config.validate_s:.0f} s check    {validated['choice']}: cost {choice['cost']:.3f}, "
+          f"survived {choice['survived']}/{config.n_initial_states}, speed {choice['speed']:.3f} m/s")
+    print(f"wrote         {args.out}")
+    return 0

@@ -1,0 +1,90 @@
+"""Parallel candidate evaluation: a local process pool (default) or Ray actors (`pip install .[ray]`)."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+
+import numpy as np
+
+from reflexdsl.errors import UserError
+
+from .objective import EpisodeSettings, Evaluator
+
+# A pool worker builds its Evaluator once, in the initializer; this module-level slot is per process.
+_worker_evaluator: Evaluator | None = None
+
+
+def _init_worker(topology_text: str, topology_name: str, settings: EpisodeSettings, names: list[str]) -> None:
+    global _worker_evaluator
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    _worker_evaluator = Evaluator(topology_text, topology_name, settings, names)
+
+
+def _evaluate(x: np.ndarray) -> dict:
+    assert _worker_evaluator is not None
+    return _worker_evaluator(x)
+
+
+class LocalBackend:
+    """A process pool; with workers = 1 candidates are scored in this process (no pickling, easy to debug)."""
+
+    def __init__(self, topology_text: str, topology_name: str, settings: EpisodeSettings, names: list[str],
+                 workers: int):
+        self.workers = workers
+        if workers <= 1:
+            self._evaluator = Evaluator(topology_text, topology_name, settings, names)
+            self._pool = None
+        else:
+            context = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+            self._pool = context.Pool(workers, initializer=_init_worker,
+                                      initargs=(topology_text, topology_name, settings, names))
+
+    def map(self, xs: list[np.ndarray]) -> list[dict]:
+        if self._pool is None:
+            return [self._evaluator(x) for x in xs]
+        return self._pool.map(_evaluate, xs, chunksize=1)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+
+
+class RayBackend:
+    """One Ray actor per worker, each holding its own compiled kernel and walker."""
+
+    def __init__(self, topology_text: str, topology_name: str, settings: EpisodeSettings, names: list[str],
+                 workers: int, address: str | None = None):
+        try:
+            import ray
+        except ImportError as exc:
+            raise UserError("the ray backend needs Ray", hint="pip install '.[ray]'", exit_code=2) from exc
+        self.ray = ray
+        if not ray.is_initialized():
+            ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                     log_to_driver=False, configure_logging=False)
+        remote = ray.remote(num_cpus=1)(Evaluator)
+        self.actors = [remote.remote(topology_text, topology_name, settings, names) for _ in range(workers)]
+        self.workers = workers
+
+    def map(self, xs: list[np.ndarray]) -> list[dict]:
+        from ray.util import ActorPool
+
+        pool = ActorPool(self.actors)
+        return list(pool.map(lambda actor, x: actor.__call__.remote(x), xs))
+
+    def close(self) -> None:
+        for actor in self.actors:
+            self.ray.kill(actor)
+        self.actors = []
+
+
+def make_backend(name: str, topology_text: str, topology_name: str, settings: EpisodeSettings,
+                 names: list[str], workers: int, address: str | None = None):
+    if name == "local":
+        return LocalBackend(topology_text, topology_name, settings, names, workers)
+    if name == "ray":
+        return RayBackend(topology_text, topology_name, settings, names, workers, address)
+    raise UserError(f"unknown backend {name!r}", hint="use --backend local or --backend ray")

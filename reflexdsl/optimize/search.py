@@ -1,0 +1,241 @@
+"""CMA-ES over a topology's parameters (the `cma` library), with checkpoints, resume and a final 25 s check.
+
+CMA works in normalized coordinates z = (x − x0) / std, so one sigma means "one literal std" for every
+parameter; bounds come from the topology's literals. Parameters whose std is 0 are held fixed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import pickle
+import signal
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from reflexdsl.errors import UserError
+from reflexdsl.fileio import atomic_write, write_text_atomic
+
+from .backends import make_backend
+from .objective import INIT_OFFSET_COORDINATES, PELVIS_HEIGHT, EpisodeSettings, Evaluator, SearchSpace
+
+CHECKPOINT_FORMAT = "reflexdsl.cma-checkpoint/1"
+
+
+@dataclass
+class OptimizeConfig:
+    topology: str
+    out: str
+    speed: float = 1.2
+    generations: int = 300
+    popsize: int | None = None  # None: CMA's default 4 + 3 ln(n)
+    workers: int = 2
+    backend: str = "local"
+    ray_address: str | None = None
+    sigma: float = 1.0  # initial CMA step size, in units of each parameter's literal std
+    seed: int = 1
+    duration_s: float = 10.0
+    n_initial_states: int = 3
+    init_params: str | None = None  # start from this parameter file instead of the topology's literals
+    resume: bool = False
+    validate_s: float = 25.0  # the final check of the best candidates
+    settings: EpisodeSettings = field(default_factory=EpisodeSettings)
+
+    @property
+    def checkpoint_path(self) -> Path:
+        return Path(self.out).with_suffix("").with_suffix(".ckpt.pkl")
+
+    @property
+    def log_path(self) -> Path:
+        return Path(self.out).with_suffix("").with_suffix(".log.csv")
+
+
+def _load_start(config: OptimizeConfig):
+    import reflexdsl
+
+    path = Path(config.topology)
+    if not path.exists():
+        raise UserError(f"{path}: no such topology file", exit_code=1)
+    text = path.read_text()
+    topo = reflexdsl.loads(text, filename=str(path))
+    kernel = reflexdsl.compile(topo, dt=0.005, n_envs=1)
+    offsets: dict[str, float] = {}
+    height = 0.0
+    if config.init_params:
+        param_file = reflexdsl.read_params(config.init_params, topo)
+        param_file.apply(kernel)
+        offsets = dict(param_file.extra.get("init_offsets", {}))
+        height = float(param_file.extra.get(PELVIS_HEIGHT, 0.0))
+    space = SearchSpace.from_kernel(kernel, offsets, height)
+    return text, topo, kernel, space
+
+
+def optimize(config: OptimizeConfig, progress=True) -> dict:
+    import cma
+    from tqdm import tqdm
+
+    import reflexdsl
+
+    if config.generations < 1:
+        raise UserError("--generations must be at least 1")
+    if config.popsize is not None and config.popsize < 4:
+        raise UserError("--popsize must be at least 4")
+    if config.workers < 1:
+        raise UserError("--workers must be at least 1")
+    if not (0 < config.speed < 3):
+        raise UserError(f"--speed {config.speed} m/s is outside (0, 3)")
+    settings = config.settings
+    settings.target_speed = config.speed
+    settings.duration_s = config.duration_s
+    settings.n_initial_states = config.n_initial_states
+    text, topo, kernel, space = _load_start(config)
+    free = space.std > 0
+    z_lower = np.where(free, (space.lower - space.x0) / np.where(free, space.std, 1.0), 0.0)
+    z_upper = np.where(free, (space.upper - space.x0) / np.where(free, space.std, 1.0), 0.0)
+
+    state = None
+    if config.resume:
+        state = _read_checkpoint(config, space)
+    elif config.checkpoint_path.exists():
+        raise UserError(f"{config.checkpoint_path} exists from an earlier run",
+                        hint="add --resume to continue it, or delete it to start over")
+    if state is None:
+        options = {"bounds": [z_lower.tolist(), z_upper.tolist()], "seed": config.seed, "verbose": -9,
+                   "fixed_variables": {int(i): 0.0 for i in np.flatnonzero(~free)} or None}
+        if config.popsize:
+            options["popsize"] = config.popsize
+        es = cma.CMAEvolutionStrategy(np.zeros(len(space.names)), config.sigma, options)
+        state = {"format": CHECKPOINT_FORMAT, "es": es, "generation": 0, "best_x": space.x0.copy(),
+                 "best": None, "history": [], "wall_s": 0.0, "space_names": space.names,
+                 "space_x0": space.x0, "space_std": space.std, "config": _config_dict(config)}
+    es = state["es"]
+    backend = make_backend(config.backend, text, str(config.topology), settings, space.names, config.workers,
+                           config.ray_address)
+
+    def to_x(z):
+        return np.clip(space.x0 + space.std * np.asarray(z), space.lower, space.upper)
+
+    interrupted = False
+    previous_handler = signal.getsignal(signal.SIGTERM)
+
+    def on_term(signum, frame):  # a `kill` saves like Ctrl-C does
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
+    bar = tqdm(total=config.generations, initial=state["generation"], disable=not progress, unit="gen",
+               dynamic_ncols=True)
+    try:
+        while state["generation"] < config.generations:
+            t0 = time.perf_counter()
+            zs = es.ask()
+            xs = [to_x(z) for z in zs]
+            results = backend.map(xs)
+            costs = [r["cost"] for r in results]
+            es.tell(zs, costs)
+            wall = time.perf_counter() - t0
+            state["wall_s"] += wall
+            state["generation"] += 1
+            k = int(np.argmin(costs))
+            if state["best"] is None or costs[k] < state["best"]["cost"]:
+                state["best"] = results[k]
+                state["best_x"] = xs[k]
+            sim = sum(r["sim_time"] for r in results)
+            row = {"generation": state["generation"], "best": float(costs[k]), "median": float(np.median(costs)),
+                   "best_so_far": float(state["best"]["cost"]), "speed_of_best": results[k]["speed"],
+                   "survivors": int(sum(r["survived"] == settings.n_initial_states for r in results)),
+                   "sigma": float(es.sigma), "sim_per_wall": sim / wall, "wall_s": wall}
+            state["history"].append(row)
+            _write_log(config.log_path, state["history"])
+            _write_checkpoint(config, state)
+            _write_result(config, topo, kernel, space, state, validated=None)
+            bar.set_postfix(best=f"{row['best']:.2f}", median=f"{row['median']:.2f}",
+                            speed=f"{row['speed_of_best']:.2f}", survive=f"{row['survivors']}/{len(costs)}",
+                            sim_x=f"{row['sim_per_wall']:.0f}")
+            bar.update(1)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
+        signal.signal(signal.SIGTERM, previous_handler)
+        backend.close()
+    if interrupted:
+        _write_checkpoint(config, state)
+        _write_result(config, topo, kernel, space, state, validated=None)
+        raise KeyboardInterrupt
+    validated = _validate(config, text, space, state, es)
+    _write_result(config, topo, kernel, space, state, validated=validated)
+    return {"state": state, "validated": validated, "out": config.out, "params": reflexdsl.read_params(
+        config.out, topo).values}
+
+
+def _validate(config: OptimizeConfig, text: str, space: SearchSpace, state: dict, es) -> dict:
+    """Re-test the best-so-far and the CMA mean on `validate_s`-long episodes; keep the better one."""
+    settings = EpisodeSettings(**{**asdict(config.settings), "weights": config.settings.weights})
+    settings.duration_s = config.validate_s
+    evaluator = Evaluator(text, str(config.topology), settings, space.names)
+    candidates = {"best_sample": state["best_x"],
+                  "cma_mean": np.clip(space.x0 + space.std * es.mean, space.lower, space.upper)}
+    scored = {name: evaluator(x) for name, x in candidates.items()}
+    choice = min(scored, key=lambda n: scored[n]["cost"])
+    state["best_x"] = candidates[choice]
+    state["validated"] = {"choice": choice, **{n: r for n, r in scored.items()}}
+    return state["validated"]
+
+
+def _config_dict(config: OptimizeConfig) -> dict:
+    out = asdict(config)
+    out.pop("settings")
+    return out
+
+
+def _write_checkpoint(config: OptimizeConfig, state: dict) -> None:
+    payload = pickle.dumps(state)
+    digest = hashlib.sha256(payload).hexdigest().encode()
+    atomic_write(config.checkpoint_path, digest + b"\n" + payload)
+
+
+def _read_checkpoint(config: OptimizeConfig, space: SearchSpace) -> dict:
+    path = config.checkpoint_path
+    if not path.exists():
+        raise UserError(f"--resume: no checkpoint at {path}", hint="run once without --resume", exit_code=1)
+    blob = path.read_bytes()
+    digest, _, payload = blob.partition(b"\n")
+    if hashlib.sha256(payload).hexdigest().encode() != digest:
+        raise UserError(f"{path} is corrupt (checksum mismatch)", hint="delete it to start over", exit_code=1)
+    state = pickle.loads(payload)
+    if state.get("format") != CHECKPOINT_FORMAT or state.get("space_names") != space.names:
+        raise UserError(f"{path} belongs to another topology or search space", exit_code=1)
+    if not (np.allclose(state["space_x0"], space.x0) and np.allclose(state["space_std"], space.std)):
+        raise UserError(f"{path} started from other initial values", hint="resume with the same --init", exit_code=1)
+    return state
+
+
+def _write_log(path: Path, history: list[dict]) -> None:
+    keys = list(history[0])
+    lines = [",".join(keys)] + [",".join(f"{row[k]:.6g}" if isinstance(row[k], float) else str(row[k])
+                                         for k in keys) for row in history]
+    write_text_atomic(path, "\n".join(lines) + "\n")
+
+
+def _write_result(config, topo, kernel, space: SearchSpace, state: dict, validated) -> None:
+    import reflexdsl
+
+    params, offsets, height = space.split(state["best_x"])
+    best = state["best"] or {}
+    extra = {
+        "speed": config.speed,
+        "init_offsets": {c: offsets[c] for c in INIT_OFFSET_COORDINATES},
+        PELVIS_HEIGHT: height,
+        "optimization": {
+            "method": "CMA-ES (cma library)", "generations": state["generation"],
+            "popsize": int(state["es"].popsize), "sigma0": config.sigma, "seed": config.seed,
+            "episode_s": config.duration_s, "initial_states": config.n_initial_states,
+            "wall_time_s": round(state["wall_s"], 1), "best_cost": best.get("cost"),
+            "cost_terms": best.get("terms"), "objective_weights": config.settings.weights.as_dict(),
+            "start": config.init_params or "topology literals", "backend": config.backend,
+            "workers": config.workers, "validated": validated,
+        },
+    }
+    reflexdsl.write_params(config.out, topo, values=dict(zip(kernel.param_names, params, strict=True)), extra=extra)
