@@ -1,0 +1,77 @@
+"""The front door: `load`, `loads`, `compile` (re-exported as `reflexdsl.load` ...)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from reflexdsl.lang.build import build
+from reflexdsl.lang.checks import check_slots, run_checks
+from reflexdsl.lang.diagnostics import Diagnostic, ReflexError, make
+from reflexdsl.lang.kernel import Kernel
+from reflexdsl.lang.lower import lower
+from reflexdsl.lang.model import Topology
+from reflexdsl.lang.syntax import parse
+from reflexdsl.lang.transforms import resolve
+
+
+def read_source(path: str | os.PathLike) -> str:
+    """The text of a `.reflex` file; unreadable files become a ReflexError (E100), not a traceback."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise ReflexError([make("E100", str(p), None, "no such file",
+                                "check the path; shipped topologies are in topologies/")]) from None
+    except IsADirectoryError:
+        raise ReflexError([make("E100", str(p), None, "this is a directory, not a .reflex file")]) from None
+    except OSError as exc:
+        raise ReflexError([make("E100", str(p), None, f"cannot read the file: {exc.strerror or exc}")]) from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        col = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise ReflexError([make("E100", str(p), None, f"the file is not UTF-8 text (byte {exc.start} at line {line}, "
+                                f"column {col})", "save the file as UTF-8")]) from None
+
+
+def analyse(text: str, filename: str = "<string>") -> tuple[Topology | None, list[Diagnostic]]:
+    """Parse, build and check without raising: (topology or None, every diagnostic)."""
+    result = parse(text, filename)
+    if result.tree is None:
+        return None, result.diagnostics
+    topo, diagnostics = build(result.tree, text, filename)
+    diagnostics += run_checks(topo)
+    if not any(d.is_error for d in diagnostics):
+        diagnostics += list(check_slots(resolve(topo)))
+    topo.diagnostics = [d for d in diagnostics if not d.is_error]
+    return topo, diagnostics
+
+
+def loads(text: str, filename: str = "<string>") -> Topology:
+    """A checked `Topology` from source text; raises ReflexError listing every diagnostic on errors.
+    Warnings of a valid file are kept in `topo.diagnostics`."""
+    topo, diagnostics = analyse(text, filename)
+    if topo is None or any(d.is_error for d in diagnostics):
+        raise ReflexError(diagnostics, text)
+    return topo
+
+
+def load(path: str | os.PathLike) -> Topology:
+    return loads(read_source(path), str(path))
+
+
+def compile(topo: Topology, dt: float = 0.005, n_envs: int = 1, residual: list[str] | None = None) -> Kernel:  # noqa: A001
+    """Lower and build a kernel.  `residual` lists parameter names (any accepted spelling) that replace
+    the file's residual slots, in action order; bad names raise ReflexError (E501–E505)."""
+    resolved = resolve(topo)
+    if residual is not None:
+        residual = [r.strip() for r in residual if r.strip()]
+        problems = list(check_slots(resolved, override=residual))
+        if problems:
+            raise ReflexError(problems)
+    if not (isinstance(dt, int | float) and dt > 0):
+        raise ValueError(f"dt must be a positive number of seconds, not {dt!r}")
+    plan = lower(resolved, dt=dt, residual=residual)
+    return Kernel(plan, n_envs=n_envs)

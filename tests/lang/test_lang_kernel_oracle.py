@@ -1,0 +1,81 @@
+"""The compiled kernel against the reference interpreter (the oracle), within 1e-12, on random sensors,
+phases, residual actions, parameters and resets, for every shipped topology and a per-leg variant."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from lang_support import SHIPPED, shipped_text
+
+import reflexdsl
+from reflexdsl.lang.interpreter import ReferenceInterpreter
+
+# residual overrides that also put slots on thresholds, windows, constants and PD terms
+OVERRIDES = {
+    "h0918_rs2": ["sw.hamstrings.KL", "S00011.iliopsoas.L0", "st.hamstrings<-trunk.KD",
+                  "S00011.glut_max-pelvis_tilt.KP", "sw.iliopsoas<-hamstrings.L0"],
+    "h0918_rs2_per_leg": ["sw.hamstrings_r.KL", "S00011.iliopsoas_l.L0", "st.hamstrings_r<-trunk.KD",
+                          "S11111.tib_ant_l-soleus_l.KF", "sw.iliopsoas_r<-hamstrings_r.L0"],
+    "h0918_gh2010": ["S00011.vasti.KF", "st.vasti.pos_max", "S00011.vasti.C0", "sw_la.iliopsoas<-trunk.P0",
+                     "all.tib_ant.L0"],
+    "h0918_gh2010_per_leg": ["S00011.vasti_r.KF", "st.vasti_l.pos_max", "S00011.vasti_r-knee_angle_r.pos_max",
+                             "sw_la.iliopsoas_l<-trunk.P0", "all.tib_ant_r.L0"],
+}
+
+
+def _topologies():
+    out = []
+    for name in SHIPPED:
+        text = shipped_text(name)
+        out.append((name, text))
+        per_leg = text.replace("legs r l symmetric", "legs r l")
+        if "residual" in per_leg:  # the file's slots name shared parameters; per leg they are overridden
+            per_leg = per_leg[:per_leg.index("residual scale")]
+        out.append((name + "_per_leg", per_leg))
+    return out
+
+
+TOPOS = {name: reflexdsl.loads(text, name) for name, text in _topologies()}
+
+
+def _sensors(rng, n_envs):
+    return {
+        "length": rng.uniform(0.3, 1.7, (n_envs, 18)),
+        "velocity": rng.normal(0.0, 1.0, (n_envs, 18)),
+        "force": rng.uniform(-0.3, 1.5, (n_envs, 18)),
+        "trunk_pitch": rng.normal(-0.1, 0.2, n_envs),
+        "trunk_pitch_rate": rng.normal(0.0, 1.0, n_envs),
+        "dof_pos": rng.normal(-0.2, 0.4, (n_envs, 6)),
+        "dof_vel": rng.normal(0.0, 2.0, (n_envs, 6)),
+    }
+
+
+@pytest.mark.parametrize("name", sorted(TOPOS))
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**32 - 1), n_envs=st.sampled_from([1, 2, 5]), override=st.booleans(),
+       n_steps=st.integers(1, 16), use_residual=st.sampled_from(["none", "always", "sometimes"]),
+       dt=st.sampled_from([0.005, 0.0025, 0.01]))
+def test_kernel_matches_interpreter(name, seed, n_envs, override, n_steps, use_residual, dt):
+    topo = TOPOS[name]
+    slots = OVERRIDES[name] if override else None
+    rng = np.random.default_rng(seed)
+    kernel = reflexdsl.compile(topo, dt=dt, n_envs=n_envs, residual=slots)
+    oracle = ReferenceInterpreter(topo, dt=dt, n_envs=n_envs, residual=slots)
+    params = rng.uniform(kernel.param_lower, kernel.param_upper)
+    kernel.params = params
+    oracle.params = params.copy()
+    k = len(kernel.residual_names)
+    assert oracle.residual_params == kernel.residual_params
+    for step in range(n_steps):
+        if step and rng.random() < 0.15:
+            mask = rng.random(n_envs) < 0.5
+            kernel.reset(mask)
+            oracle.reset(mask)
+        sensors = _sensors(rng, n_envs)
+        phase = rng.integers(0, 5, (n_envs, 2))
+        residual = None
+        if k and (use_residual == "always" or (use_residual == "sometimes" and rng.random() < 0.5)):
+            residual = rng.uniform(-1.0, 1.0, (n_envs, k))
+        got = kernel.step(sensors, phase, residual).copy()
+        want = oracle.step(sensors, phase, residual)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
