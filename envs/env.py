@@ -219,7 +219,7 @@ class H0918WalkEnv(gym.Env):
         """The recorded run as a Trajectory (needs record=True)."""
         if self.recorder is None:
             raise RuntimeError("create the env with record=True to record trajectories")
-        base = {"body_weight_N": self.walker.h.body_weight, "target_speed": self.target_speed,
+        base = {"body_weight_N": self.walker.h.body_weight, "target_speed_m_s": self.target_speed,
                 "mode": self.mode, "control_dt": self.walker.control_dt}
         base.update(meta or {})
         return self.recorder.trajectory(base)

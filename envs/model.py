@@ -96,6 +96,9 @@ class H0918:
         self._fiber_per_mtu = 1.0 / (self.muscles.optimal_fiber_length * cos_a)
         self._cos_pennation = cos_a
         self.leg_length = 0.396 + 0.43  # hip→knee + knee→ankle (§1 segment lengths)
+        self._scratch = np.zeros(18)
+        self._wrench = np.zeros(6)
+        self._refresh_sensor_constants()
 
     # ------------------------------------------------------------------ muscles
     def muscle_force_scale(self) -> np.ndarray:
@@ -107,16 +110,30 @@ class H0918:
         force = self.nominal_force * self._cos_pennation * np.asarray(scale, dtype=float)
         self.model.actuator_gainprm[:18, 2] = force
         self.model.actuator_biasprm[:18, 2] = force
+        self._refresh_sensor_constants()
+
+    def _refresh_sensor_constants(self) -> None:
+        """Constants of the sensor formulas; recomputed when muscle strength changes."""
+        c = self._fiber_per_mtu
+        ls = self.muscles.tendon_slack_length
+        # tendon force / Fmax = −actuator_force · cos α0 / (MuJoCo force) ; MuJoCo force = Fmax·cos α0·scale
+        self._force_factor = -self._cos_pennation / self.model.actuator_gainprm[:18, 2]
+        # l̃ = c·(l_MTU − l_s·(1 + ε)), ε = C2 − 1 + ln((F + C3)/C1)/kT  (F ≥ 0 for muscles)
+        self._len_offset = c * ls * _TENDON_C2
+        self._len_log_gain = c * ls / _TENDON_KT
 
     def muscle_sensors(self, data: mujoco.MjData, out_length: np.ndarray, out_velocity: np.ndarray,
                        out_force: np.ndarray) -> None:
         """Normalized fiber length (tendon-strain corrected), lengthening velocity (l_opt/s) and force F/Fmax."""
-        np.divide(data.actuator_force[:18], self.model.actuator_gainprm[:18, 2], out=out_force)
-        np.negative(out_force, out=out_force)  # MuJoCo muscle forces are negative (pulling)
-        out_force *= self._cos_pennation  # tendon force / Fmax
-        mtu = data.actuator_length[:18]
-        slack = self.muscles.tendon_slack_length * (1.0 + tendon_strain(out_force))
-        np.multiply(mtu - slack, self._fiber_per_mtu, out=out_length)
+        np.multiply(data.actuator_force[:18], self._force_factor, out=out_force)
+        scratch = self._scratch
+        np.multiply(out_force, 1.0 / _TENDON_C1, out=scratch)
+        scratch += _TENDON_C3 / _TENDON_C1
+        np.log(scratch, out=scratch)
+        scratch *= self._len_log_gain
+        np.multiply(data.actuator_length[:18], self._fiber_per_mtu, out=out_length)
+        out_length -= self._len_offset
+        out_length -= scratch
         np.multiply(data.actuator_velocity[:18], self._fiber_per_mtu, out=out_velocity)
 
     def rigid_fiber_length(self, data: mujoco.MjData) -> np.ndarray:
@@ -129,24 +146,29 @@ class H0918:
         soft = data.actuator_force[self.limit_actuators].sum(axis=1)
         return soft + data.sensordata[self.hard_limit_sensors]
 
-    def foot_forces(self, data: mujoco.MjData) -> np.ndarray:
-        """Ground reaction force on each foot in the figures' frame: array (2, 2) = [[Fx_r, Fy_r], [Fx_l, Fy_l]] (N)."""
-        out = np.zeros((2, 2))
-        wrench = np.zeros(6)
+    def foot_forces(self, data: mujoco.MjData, out: np.ndarray | None = None) -> np.ndarray:
+        """Ground reaction force on each foot in the figures' frame: (2, 2) = [[Fx_r, Fy_r], [Fx_l, Fy_l]] (N)."""
+        if out is None:
+            out = np.zeros((2, 2))
+        else:
+            out[:] = 0.0
+        wrench = self._wrench
+        side_of = self.geom_side
         for i in range(data.ncon):
             contact = data.contact[i]
-            side = self.geom_side.get(contact.geom2)
+            side = side_of.get(contact.geom2)
             sign = 1.0
             if side is None:
-                side = self.geom_side.get(contact.geom1)
+                side = side_of.get(contact.geom1)
                 sign = -1.0
                 if side is None:
                     continue
             mujoco.mj_contactForce(self.model, data, i, wrench)
-            # the contact frame's rows are the normal and two tangents; force on geom2 = frame^T f
-            world = contact.frame.reshape(3, 3).T @ wrench[:3]
-            out[side, 0] += sign * world[0]
-            out[side, 1] += sign * world[2]
+            # force on geom2 = frame^T f; the frame's rows are the normal and the two tangents
+            f = contact.frame
+            fn, f1, f2 = wrench[0], wrench[1], wrench[2]
+            out[side, 0] += sign * (f[0] * fn + f[3] * f1 + f[6] * f2)
+            out[side, 1] += sign * (f[2] * fn + f[5] * f1 + f[8] * f2)
         return out
 
     def com(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:

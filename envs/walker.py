@@ -109,6 +109,8 @@ class Walker:
         self.h.set_strength(strength)
         self.pushes = list(pushes)
         self.torso = self.h.body["torso"]
+        self._com_z = self.h._com_adr + 2
+        self._pelvis, self._calcn_r, self._calcn_l = (self.h.body[b] for b in ("pelvis", "calcn_r", "calcn_l"))
         if gait is None:
             gait = GaitThresholds.from_mapping(dict(kernel.gait)) if kernel is not None else GaitThresholds()
         self.gait = GaitStateMachine(gait, self.h.leg_length)
@@ -180,13 +182,15 @@ class Walker:
         s["trunk_pitch_rate"][0] = d.qvel[h.tilt_v]
         s["dof_pos"][0] = d.qpos[h.leg_qpos]
         s["dof_vel"][0] = d.qvel[h.leg_qvel]
-        self.foot_force = h.foot_forces(d)
+        h.foot_forces(d, self.foot_force)
 
     def _update_phase(self) -> None:
         bw = self.h.body_weight
         ff = self.foot_force
         load = (math.hypot(ff[0, 0], ff[0, 1]) / bw, math.hypot(ff[1, 0], ff[1, 1]) / bw)
-        phases = self.gait.update(load, self.h.sagittal_foot_offsets(self.data))
+        xi = self.data.xipos
+        px = xi[self._pelvis, 0]
+        phases = self.gait.update(load, (xi[self._calcn_r, 0] - px, xi[self._calcn_l, 0] - px))
         self.phase[0, 0] = phases[0]
         self.phase[0, 1] = phases[1]
 
@@ -213,27 +217,30 @@ class Walker:
         return not self.fallen()
 
     def _apply_pushes(self) -> None:
-        active = any(p.active(self.time) for p in self.pushes)
+        if not self.pushes:
+            return
         force = sum(p.force_N for p in self.pushes if p.active(self.time))
         self.data.xfrc_applied[self.torso, 0] = -force  # backward (−x) on the torso COM
-        self.push_active = active
+        self.push_active = force > 0
 
     def _healthy(self) -> bool:
         d = self.data
-        counts = [d.warning[w].number for w in _BAD_WARNINGS]
-        for k, w in enumerate(_BAD_WARNINGS):
-            if counts[k] > self._warning_counts[k]:
-                self.error = f"simulation became unstable at t = {self.time:.3f} s ({w.name})"
-                return False
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.abs(d.qvel) < MAX_ABS_QVEL)):
+        # MuJoCo answers a bad acceleration by resetting the data (time jumps back) and counting a warning
+        if d.time < self.time - 1e-6:
+            counts = [d.warning[w].number for w in _BAD_WARNINGS]
+            names = [w.name for k, w in enumerate(_BAD_WARNINGS) if counts[k] > self._warning_counts[k]]
+            self.error = f"simulation became unstable at t = {self.time:.3f} s ({', '.join(names) or 'reset'})"
+            return False
+        speed2 = float(np.dot(d.qvel, d.qvel))
+        if not (speed2 < MAX_ABS_QVEL ** 2 and math.isfinite(float(d.qpos.sum()))):
             self.error = f"simulation exploded at t = {self.time:.3f} s (non-finite or runaway state)"
             return False
         return True
 
     # ------------------------------------------------------------------ readings
     def fallen(self) -> bool:
-        com, _ = self.h.com(self.data)
-        return bool(com[1] < FALL_COM_HEIGHT or self.h.torso_com_height(self.data) < FALL_TORSO_HEIGHT)
+        d = self.data
+        return bool(d.sensordata[self._com_z] < FALL_COM_HEIGHT or d.xipos[self.torso, 2] < FALL_TORSO_HEIGHT)
 
     def stop_reason(self) -> str:
         if self.error:
