@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 
 import numpy as np
 
@@ -17,6 +18,7 @@ _worker_evaluator: Evaluator | None = None
 
 def _init_worker(topology_text: str, topology_name: str, settings: EpisodeSettings, names: list[str]) -> None:
     global _worker_evaluator
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's to handle (it saves, then stops us)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     _worker_evaluator = Evaluator(topology_text, topology_name, settings, names)
 

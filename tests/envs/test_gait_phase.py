@@ -1,0 +1,79 @@
+"""The gait state machine against the transitions of reference h0918.md §8."""
+
+from hypothesis import given
+from hypothesis import strategies as st
+
+from reflexdsl.envs.gait_phase import GaitPhase, GaitStateMachine, GaitThresholds
+
+P = GaitPhase
+
+
+def machine(threshold=0.1):
+    return GaitStateMachine(GaitThresholds(stance_load_threshold=threshold), leg_length=0.826)
+
+
+def test_unknown_start_right_stance_left_swing():
+    m = machine()
+    # right loaded, foot ahead of the pelvis; left unloaded, ahead: landing
+    assert m.update((1.0, 0.0), (0.05, 0.2)) == [P.EARLY_STANCE, P.LANDING]
+    m = machine()
+    assert m.update((1.0, 0.0), (-0.05, -0.2)) == [P.LATE_STANCE, P.SWING]
+
+
+def test_unknown_start_both_loaded_rear_foot_lifts_off():
+    m = machine()
+    assert m.update((0.6, 0.6), (-0.2, 0.2)) == [P.LIFTOFF, P.EARLY_STANCE]
+
+
+def test_a_full_cycle_of_one_leg():
+    m = machine()
+    m.phase = [P.EARLY_STANCE, P.SWING]
+    assert m.update((1.0, 0.0), (0.1, -0.3))[0] == P.EARLY_STANCE  # foot still ahead of the pelvis
+    assert m.update((1.0, 0.0), (-0.01, -0.1))[0] == P.LATE_STANCE  # foot passed behind the pelvis COM
+    assert m.update((1.0, 0.0), (-0.2, 0.1)) == [P.LATE_STANCE, P.LANDING]  # other leg swings ahead
+    assert m.update((0.6, 0.5), (-0.3, 0.25)) == [P.LIFTOFF, P.EARLY_STANCE]  # other leg loaded ahead
+    assert m.update((0.05, 1.0), (-0.3, 0.2))[0] == P.SWING  # load dropped below threshold
+    assert m.update((0.0, 1.0), (-0.1, 0.1))[0] == P.SWING  # still behind: not landing yet
+    assert m.update((0.0, 1.0), (0.2, -0.05))[0] == P.LANDING  # ahead of the pelvis, unloaded
+    assert m.update((0.5, 1.0), (0.25, -0.1))[0] == P.EARLY_STANCE  # loaded again
+
+
+def test_swing_goes_straight_to_early_stance_when_loaded_ahead():
+    m = machine()
+    m.phase = [P.SWING, P.LATE_STANCE]
+    assert m.update((0.5, 0.8), (0.2, -0.2))[0] == P.EARLY_STANCE
+
+
+def test_liftoff_waits_for_swing_threshold():
+    m = GaitStateMachine(GaitThresholds(stance_load_threshold=0.2, swing_load_threshold=0.05), 0.826)
+    m.phase = [P.LIFTOFF, P.EARLY_STANCE]
+    assert m.update((0.1, 1.0), (-0.3, 0.2))[0] == P.LIFTOFF
+    assert m.update((0.04, 1.0), (-0.3, 0.2))[0] == P.SWING
+
+
+def test_legs_decide_from_signals_not_from_each_others_new_phase():
+    m = machine()
+    m.phase = [P.LATE_STANCE, P.LATE_STANCE]
+    # both loaded: only the rear foot (left) lifts off, the front one stays
+    assert m.update((0.5, 0.5), (0.01, -0.2)) == [P.LATE_STANCE, P.LIFTOFF]
+
+
+@given(st.lists(st.tuples(st.floats(0, 2), st.floats(0, 2), st.floats(-0.5, 0.5), st.floats(-0.5, 0.5)),
+                min_size=1, max_size=60))
+def test_phases_stay_valid_and_follow_allowed_transitions(signals):
+    allowed = {
+        P.EARLY_STANCE: {P.EARLY_STANCE, P.LATE_STANCE, P.LIFTOFF},
+        P.LATE_STANCE: {P.LATE_STANCE, P.LIFTOFF},
+        P.LIFTOFF: {P.LIFTOFF, P.SWING},
+        P.SWING: {P.SWING, P.LANDING, P.EARLY_STANCE},
+        P.LANDING: {P.LANDING, P.EARLY_STANCE},
+    }
+    m = machine()
+    previous = None
+    for lr, ll, sr, sl in signals:
+        phases = m.update((lr, ll), (sr, sl))
+        assert all(p != P.UNKNOWN for p in phases)
+        if previous is not None:
+            for before, after in zip(previous, phases, strict=True):
+                assert after in allowed[before]
+        previous = phases
