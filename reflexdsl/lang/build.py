@@ -73,6 +73,9 @@ class _Builder:
                                "keep one declaration")
                     continue
                 topo.decl_spans[kind] = span
+            index = {"group": len(topo.groups), "gait": len(topo.gait), "let": len(topo.constants),
+                     "block": len(topo.blocks)}.get(kind, 0)
+            topo.statements.append((kind, index, span))
             getattr(self, f"_{kind}")(stmt, topo)
         return topo
 

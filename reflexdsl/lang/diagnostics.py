@@ -10,6 +10,8 @@ import difflib
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+from reflexdsl.errors import UserError
+
 ERROR = "error"
 WARNING = "warning"
 
@@ -176,14 +178,17 @@ def sort_key(d: Diagnostic) -> tuple:
     return (d.file, d.line if d.line is not None else 10**9, d.col or 0, d.code)
 
 
-class ReflexError(Exception):
+class ReflexError(UserError):
     """Raised when a topology (or a file that depends on one) has errors.  `.diagnostics` lists them all,
-    warnings included; `str(err)` is the printed form with source excerpts when the source is known."""
+    warnings included; `str(err)` is the printed form with source excerpts when the source is known.
+
+    It is a `UserError` (exit code 1), so any command that lets it through prints the diagnostics, not a
+    traceback."""
 
     def __init__(self, diagnostics: list[Diagnostic], source: str | None = None):
         self.diagnostics = sorted(diagnostics, key=sort_key)
         self.source = source
-        super().__init__(self.render())
+        super().__init__(render(self.diagnostics, source), hint=None, exit_code=1)
 
     @property
     def errors(self) -> list[Diagnostic]:

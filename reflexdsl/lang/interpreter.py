@@ -63,7 +63,7 @@ class ReferenceInterpreter:
         value = float(self.params[self.table.index[name]])
         if name in self.residual_params:
             k = self.residual_params.index(name)
-            value = value * (1.0 + self.residual_scale * float(np.clip(a[k], -1.0, 1.0)))
+            value = value * (1.0 + self.residual_scale * float(a[k]))
         return value
 
     def step(self, sensors: Mapping[str, np.ndarray], phase, residual=None) -> np.ndarray:

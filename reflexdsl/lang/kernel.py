@@ -18,7 +18,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from reflexdsl.lang.codegen import step_source
+from reflexdsl.lang.codegen import BlockCode, step_source
 from reflexdsl.lang.lower import N_PHASES, KernelPlan
 
 
@@ -48,115 +48,233 @@ class Kernel:
         self.params = self._params.copy()
 
     # ---- construction -------------------------------------------------------------------------------
-    def _build_namespace(self) -> None:
-        plan, E = self.plan, self.n_envs
-        T, W, M, L, C = len(plan.terms), len(plan.windows), len(plan.muscles), plan.history, plan.n_channels
-        batch = E > 1
-        terms = plan.terms
-        self._gain_idx = np.array([t.gain for t in terms], dtype=np.intp)
-        self._thr_idx = np.array([t.threshold for t in terms], dtype=np.intp)
+    def _common(self):
+        plan = self.plan
+        k = len(self._slot_index)
+        slot_of = {int(p): i for i, p in enumerate(self._slot_index)}
+        wmin_slots = [(wi, slot_of[w.pos_min]) for wi, w in enumerate(plan.windows) if w.pos_min in slot_of]
+        wmax_slots = [(wi, slot_of[w.pos_max]) for wi, w in enumerate(plan.windows) if w.pos_max in slot_of]
         self._wmin_idx = np.array([w.pos_min for w in plan.windows], dtype=np.intp)
         self._wmax_idx = np.array([w.pos_max for w in plan.windows], dtype=np.intp)
+        W = len(plan.windows)
+        single = self.n_envs == 1
+        self._wmin = np.zeros(W) if single else np.zeros((W, 1))
+        self._wmax = np.zeros(W) if single else np.zeros((W, 1))
+        residual_shape = (1, k) if single else (self.n_envs, k)
+        self._fresh = np.ones(self.n_envs, dtype=bool)
+        self._state = [plan.history - 1, 1]  # [head, any env reset since the last step]
+
+        def raise_residual_shape(residual) -> None:
+            raise ValueError(f"residual must have shape {residual_shape} (slots {', '.join(self.residual_names)}), "
+                             f"not {np.shape(residual)}")
+
+        def window_bounds(lam_a: np.ndarray):
+            """Per-env window bounds when slots modulate them (λ·a given per slot)."""
+            shape = (W,) if single else (W, self.n_envs)
+            wmin_now = np.array(np.broadcast_to(self._wmin, shape))
+            wmax_now = np.array(np.broadcast_to(self._wmax, shape))
+            for wi, s in wmin_slots:
+                wmin_now[wi] = self._wmin[wi] * (1.0 + lam_a[s])
+            for wi, s in wmax_slots:
+                wmax_now[wi] = self._wmax[wi] * (1.0 + lam_a[s])
+            return wmin_now, wmax_now
+
+        bshape = (W,) if single else (W, self.n_envs)
+        ns = {
+            "concatenate": np.concatenate, "take": np.take, "subtract": np.subtract, "maximum": np.maximum,
+            "minimum": np.minimum, "multiply": np.multiply, "add": np.add, "matmul": np.matmul, "dot": np.dot,
+            "greater": np.greater, "less": np.less, "logical_and": np.logical_and, "copyto": np.copyto,
+            "logical_or": np.logical_or, "logical_not": np.logical_not,
+            "n_envs": self.n_envs, "history": plan.history, "state": self._state,
+            "out_lo": plan.output[0], "out_hi": plan.output[1], "wmin": self._wmin, "wmax": self._wmax,
+            "b_out": np.zeros(bshape, dtype=bool), "b_dir": np.zeros(bshape, dtype=bool),
+            "b_low": np.zeros(bshape, dtype=bool), "window_bounds": window_bounds,
+            "w_slots": bool(wmin_slots or wmax_slots), "residual_shape": residual_shape,
+            "raise_residual_shape": raise_residual_shape, "residual_scale": self.residual_scale,
+        }
+        return ns, slot_of, k
+
+    def _index_tables(self, reads: list[tuple[int, int]]) -> list[np.ndarray]:
+        """index[h]: positions, in one env's history flattened as (L, C), of each read (delay, channel)
+        when the newest sample sits at head h."""
+        L, C = self.plan.history, self.plan.n_channels
+        index = np.zeros((L, len(reads)), dtype=np.intp)
+        for h in range(L):
+            for j, (d, c) in enumerate(reads):
+                index[h, j] = ((h - d) % L) * C + c
+        return [index[h] for h in range(L)]
+
+    def _build_namespace(self) -> None:
+        if self.n_envs == 1:
+            self._build_single()
+        else:
+            self._build_batch()
+        code = compile(self.source, f"<reflexdsl kernel {self.plan.name}>", "exec")
+        exec(code, self._ns)
+        self.step = self._ns["step"]
+
+    def _build_single(self) -> None:
+        plan = self.plan
+        ns, slot_of, k = self._common()
+        order = sorted(range(len(plan.terms)), key=lambda i: (not plan.terms[i].clip, i))
+        terms = [plan.terms[i] for i in order]
+        self._terms = terms
+        T, W, M, L, C = len(terms), len(plan.windows), len(plan.muscles), plan.history, plan.n_channels
+        self._gain_idx = np.array([t.gain for t in terms], dtype=np.intp)
+        self._thr_idx = np.array([t.threshold for t in terms], dtype=np.intp)
         incidence = np.zeros((T, M))
         for i, t in enumerate(terms):
             incidence[i, t.target] = 1.0
-        self._incidence = incidence
         # phase_mask[pr * 5 + pl, term]: the term's group is active in its leg's phase
         phase_mask = np.zeros((N_PHASES * N_PHASES, T))
         for pr in range(N_PHASES):
             for pl in range(N_PHASES):
                 for i, t in enumerate(terms):
-                    leg_phase = pr if t.leg == 0 else pl
-                    phase_mask[pr * N_PHASES + pl, i] = float(plan.group_phases[t.group, leg_phase])
-        self._phase_mask = phase_mask
-        # index[h]: flat positions (within one env's L×C history) of every term's, then every window's
-        # position and velocity, delayed value when the newest sample sits at head h
+                    phase_mask[pr * N_PHASES + pl, i] = float(plan.group_phases[t.group, pr if t.leg == 0 else pl])
+        self._incidence_by_phase = incidence[None, :, :] * phase_mask[:, :, None]
         reads = [(t.delay_steps, t.channel) for t in terms]
         reads += [(w.delay_steps, w.pos_channel) for w in plan.windows]
         reads += [(w.delay_steps, w.vel_channel) for w in plan.windows]
-        index = np.zeros((L, len(reads)), dtype=np.intp)
-        for h in range(L):
-            for j, (d, c) in enumerate(reads):
-                index[h, j] = ((h - d) % L) * C + c
-        buf = np.zeros((E, L, C))
-        buf[:, :, plan.channels["one"][0]] = 1.0
-        gathered = np.zeros((E, len(reads))) if batch else np.zeros(len(reads))
-        x = gathered[..., :T]
-        self._thr = np.zeros(T)
-        self._gain_incidence = np.zeros((T, M))
-        self._gain_incidence_by_phase = np.zeros((N_PHASES * N_PHASES, T, M))
-        self._wmin = np.zeros(W)
-        self._wmax = np.zeros(W)
-        u = np.zeros((E, M))
-        self._fresh = np.ones(E, dtype=bool)
-        state = [L - 1, 1]  # [head, any env reset since the last step]
-        self._state = state
+        buf = np.zeros((L, C))
+        buf[:, plan.channels["one"][0]] = 1.0
         self._buf = buf
+        gathered = np.zeros(len(reads))
+        x = gathered[:T]
+        self._thr = np.zeros(T)
+        self._gain_incidence_by_phase = np.zeros((N_PHASES * N_PHASES, T, M))
+        self._t_cols = [i for i, t in enumerate(terms) if t.threshold in slot_of]
+        self._g_cols = [i for i, t in enumerate(terms) if t.gain in slot_of]
+        self._thr_slots = np.zeros((T, k + 1))  # thr_now = thr_slots @ [λa, 1]
+        self._gain_slots = np.zeros((T, k + 1))  # gain factor = gain_slots @ [λa, 1]
+        res_aug = np.zeros(k + 1)
+        res_aug[k] = 1.0
+        u = np.zeros((1, M))
+        state = self._state
+
+        def fill_fresh(h: int) -> None:
+            buf[:] = buf[h]
+            self._fresh[:] = False
+            state[1] = 0
+
+        n_clip = sum(t.clip for t in terms)
+        ns.update({
+            "fill_fresh": fill_fresh, "flat": buf.reshape(L * C), "index": self._index_tables(reads),
+            "gathered": gathered, "x": x, "x_clip": x[:n_clip], "thr": self._thr, "u": u, "u_row": u[0],
+            "wq": gathered[T:T + W], "wv": gathered[T + W:T + 2 * W],
+            "wcols": np.array([i for i, t in enumerate(terms) if t.window >= 0], dtype=np.intp),
+            "wmap": np.array([t.window for t in terms if t.window >= 0], dtype=np.intp),
+            "gain_incidence_by_phase": list(self._gain_incidence_by_phase),
+            "res_aug": res_aug, "res_2d": res_aug[:k].reshape(1, k), "res": res_aug,
+            "thr_slots": self._thr_slots, "gain_slots": self._gain_slots,
+            "thr_now": np.zeros(T), "gain_now": np.zeros(T),
+        })
+        for key in self.sensor_keys:
+            off, width = plan.channels[key]
+            ns[f"push_{key}"] = [buf[h, off:off + width] for h in range(L)]
+        self._ns = ns
+        self.source = step_source(
+            name=plan.name, n_envs=1, n_terms=T, n_windows=W, n_slots=k, history=L, dt=plan.dt,
+            sensor_keys=list(self.sensor_keys), n_clip=n_clip, has_thr_slots=bool(self._t_cols),
+            has_gain_slots=bool(self._g_cols))
+
+    def _build_batch(self) -> None:
+        plan, E = self.plan, self.n_envs
+        ns, slot_of, k = self._common()
+        legs = len(plan.legs)
+        P = len(plan.muscles) // legs  # muscles per leg; muscles are leg-major
+
+        def category(t) -> int:  # 0 clipped, 1 needs its threshold at run time, 2 threshold folded
+            if t.clip:
+                return 0
+            if t.window >= 0 or t.gain in slot_of or t.threshold in slot_of:
+                return 1
+            return 2
+
+        order = sorted(range(len(plan.terms)),
+                       key=lambda i: (plan.terms[i].group, plan.terms[i].leg, category(plan.terms[i]), i))
+        # rows: each block's terms, then its bias row (reads the channel that is always 1)
+        one = plan.channels["one"][0]
+        reads: list[tuple[int, int]] = []
+        row_terms: list = []  # the term of each row, None for bias rows
+        blocks: list[dict] = []
+        for i in order:
+            t = plan.terms[i]
+            if not blocks or (blocks[-1]["group"], blocks[-1]["leg"]) != (t.group, t.leg):
+                if blocks:
+                    reads.append((0, one))
+                    row_terms.append(None)
+                blocks.append({"group": t.group, "leg": t.leg, "start": len(reads), "terms": []})
+            blocks[-1]["terms"].append(t)
+            reads.append((t.delay_steps, t.channel))
+            row_terms.append(t)
+        if blocks:
+            reads.append((0, one))
+            row_terms.append(None)
+        R = len(reads)
+        W = len(plan.windows)
+        reads += [(w.delay_steps, w.pos_channel) for w in plan.windows]
+        reads += [(w.delay_steps, w.vel_channel) for w in plan.windows]
+        self._row_terms = row_terms
+        self._thr_idx = np.array([t.threshold if t is not None else -1 for t in row_terms], dtype=np.intp)
+        L, C, M = plan.history, plan.n_channels, len(plan.muscles)
+        buf = np.zeros((L, C, E))  # env innermost: every gather and update is a row operation
+        buf[:, one, :] = 1.0
+        self._buf = buf
+        gathered = np.zeros((len(reads), E))
+        self._thr_rows = np.zeros(R)
+        u_t = np.zeros((M, E))
+        state = self._state
 
         def fill_fresh(h: int) -> None:
             fresh = self._fresh
-            buf[fresh] = buf[fresh, h][:, None, :]
+            buf[:, :, fresh] = buf[h][:, fresh][None, :, :]
             fresh[:] = False
             state[1] = 0
 
-        wcols = np.array([i for i, t in enumerate(terms) if t.window >= 0], dtype=np.intp)
-        wmap = np.array([t.window for t in terms if t.window >= 0], dtype=np.intp)
-        slot_of = {int(p): k for k, p in enumerate(self._slot_index)}
-        g_cols = [i for i, t in enumerate(terms) if t.gain in slot_of]
-        t_cols = [i for i, t in enumerate(terms) if t.threshold in slot_of]
-        g_slot = np.array([slot_of[terms[i].gain] for i in g_cols], dtype=np.intp)
-        t_slot = np.array([slot_of[terms[i].threshold] for i in t_cols], dtype=np.intp)
-        wmin_slots = [(wi, slot_of[w.pos_min]) for wi, w in enumerate(plan.windows) if w.pos_min in slot_of]
-        wmax_slots = [(wi, slot_of[w.pos_max]) for wi, w in enumerate(plan.windows) if w.pos_max in slot_of]
-        k = len(self._slot_index)
-        lam = self.residual_scale
-        res_shape = (E, k) if batch else (k,)
-
-        def residual_factors(residual) -> np.ndarray:
-            a = np.asarray(residual, dtype=float)
-            if a.size != E * k:
-                raise ValueError(f"residual must have shape ({E}, {k}) (slots {', '.join(self.residual_names)}), "
-                                 f"not {a.shape}")
-            a = np.clip(a.reshape(res_shape), -1.0, 1.0)
-            a *= lam
-            return a
-
-        def window_bounds(res: np.ndarray):
-            wmin_now = np.broadcast_to(self._wmin, (E, W) if batch else (W,)).copy()
-            wmax_now = np.broadcast_to(self._wmax, (E, W) if batch else (W,)).copy()
-            for wi, s in wmin_slots:
-                wmin_now[..., wi] = self._wmin[wi] * (1.0 + res[..., s])
-            for wi, s in wmax_slots:
-                wmax_now[..., wi] = self._wmax[wi] * (1.0 + res[..., s])
-            return wmin_now, wmax_now
-
-        bshape = (E, W) if batch else (W,)
-        ns = {
-            "concatenate": np.concatenate, "take": np.take, "subtract": np.subtract, "maximum": np.maximum,
-            "minimum": np.minimum, "multiply": np.multiply, "add": np.add, "matmul": np.matmul, "dot": np.dot,
-            "greater": np.greater, "less": np.less, "logical_and": np.logical_and,
-            "logical_or": np.logical_or, "logical_not": np.logical_not,
-            "n_envs": E, "history": L, "state": state, "fill_fresh": fill_fresh,
-            "one": np.ones((E, 1)) if batch else np.ones(1),
-            "buf": buf, "flat": buf.reshape(E, L * C) if batch else buf.reshape(L * C),
-            "rows": [buf[0, h] for h in range(L)], "index": [index[h] for h in range(L)],
-            "gathered": gathered, "x": x, "x_clipped": x[..., :plan.n_clipped], "thr": self._thr,
-            "gain_incidence": self._gain_incidence, "gain_incidence_by_phase": list(self._gain_incidence_by_phase),
-            "phase_mask": phase_mask, "codes": np.zeros(E, dtype=np.intp), "mask": np.zeros((E, T)),
-            "u": u, "u_row": u[0], "out_lo": plan.output[0], "out_hi": plan.output[1],
-            "wq": gathered[..., T:T + W], "wv": gathered[..., T + W:T + 2 * W], "wmin": self._wmin,
-            "wmax": self._wmax, "b_out": np.zeros(bshape, dtype=bool), "b_dir": np.zeros(bshape, dtype=bool),
-            "b_low": np.zeros(bshape, dtype=bool), "wcols": wcols, "wmap": wmap,
-            "residual_factors": residual_factors, "window_bounds": window_bounds,
-            "w_slots": bool(wmin_slots or wmax_slots),
-            "g_cols": np.array(g_cols, dtype=np.intp), "g_slot": g_slot, "g_cols_n": len(g_cols),
-            "t_cols": np.array(t_cols, dtype=np.intp), "t_slot": t_slot, "t_cols_n": len(t_cols),
-        }
-        self.source = step_source(plan, batch)
-        code = compile(self.source, f"<reflexdsl kernel {plan.name}>", "exec")
-        exec(code, ns)
+        active_by_code = np.zeros((len(blocks), N_PHASES * N_PHASES))
+        active = np.zeros((len(blocks), E))
+        self._block_gains = []
+        codes: list[BlockCode] = []
+        seen_legs: set[int] = set()
+        for bi, b in enumerate(blocks):
+            for pr in range(N_PHASES):
+                for pl in range(N_PHASES):
+                    active_by_code[bi, pr * N_PHASES + pl] = float(
+                        plan.group_phases[b["group"], pr if b["leg"] == 0 else pl])
+            a, n = b["start"], len(b["terms"])
+            n_explicit = sum(category(t) < 2 for t in b["terms"])
+            n_clip = sum(category(t) == 0 for t in b["terms"])
+            gains = np.zeros((P, n + 1))
+            self._block_gains.append((gains, b["leg"], b["terms"]))
+            leg = b["leg"]
+            codes.append(BlockCode(rows=(a, a + n), n_explicit=n_explicit, n_clip=n_clip,
+                                   first_of_leg=leg not in seen_legs))
+            seen_legs.add(leg)
+            ns.update({
+                f"gains_{bi}": gains, f"xa_{bi}": gathered[a:a + n + 1], f"xe_{bi}": gathered[a:a + n_explicit],
+                f"thr_{bi}": self._thr_rows[a:a + n_explicit, None], f"xc_{bi}": gathered[a:a + n_clip],
+                f"part_{bi}": np.zeros((P, E)), f"active_{bi}": active[bi], f"u_leg_{bi}": u_t[leg * P:(leg + 1) * P],
+            })
+        self._slot_rows_t = [r for r, t in enumerate(row_terms) if t is not None and t.threshold in slot_of]
+        self._slot_rows_g = [r for r, t in enumerate(row_terms) if t is not None and t.gain in slot_of]
+        ns.update({
+            "fill_fresh": fill_fresh, "flat": buf.reshape(L * C, E), "index": self._index_tables(reads),
+            "rows": [buf[h] for h in range(L)], "one": np.ones((1, E)), "gathered": gathered,
+            "codes": np.zeros(E, dtype=np.intp), "block_active_by_code": active_by_code, "active": active,
+            "u_t": u_t, "u": np.zeros((E, M)), "res": np.zeros((k, E)), "thr_rows": self._thr_rows[:, None],
+            "t_rows": np.array(self._slot_rows_t, dtype=np.intp),
+            "t_slot": np.array([slot_of[row_terms[r].threshold] for r in self._slot_rows_t], dtype=np.intp),
+            "g_rows": np.array(self._slot_rows_g, dtype=np.intp),
+            "g_slot": np.array([slot_of[row_terms[r].gain] for r in self._slot_rows_g], dtype=np.intp),
+            "wq": gathered[R:R + W], "wv": gathered[R + W:R + 2 * W],
+            "wcols": np.array([r for r, t in enumerate(row_terms) if t is not None and t.window >= 0], dtype=np.intp),
+            "wmap": np.array([t.window for t in row_terms if t is not None and t.window >= 0], dtype=np.intp),
+        })
         self._ns = ns
-        self.step = ns["step"]
+        self.source = step_source(
+            name=plan.name, n_envs=E, n_terms=len(plan.terms), n_windows=W, n_slots=k, history=L, dt=plan.dt,
+            sensor_keys=list(self.sensor_keys), blocks=codes, has_thr_slots=bool(self._slot_rows_t),
+            has_gain_slots=bool(self._slot_rows_g))
 
     # ---- parameters ---------------------------------------------------------------------------------
     @property
@@ -175,13 +293,42 @@ class Kernel:
             raise ValueError("params must be finite numbers")
         self._params[:] = v
         ext = self.plan.extended(self._params)
-        with np.errstate(invalid="ignore"):
-            self._thr[:] = ext[self._thr_idx]
-            gain = ext[self._gain_idx]
-            self._gain_incidence[:] = self._incidence * gain[:, None]
-            self._gain_incidence_by_phase[:] = self._gain_incidence[None, :, :] * self._phase_mask[:, :, None]
-        self._wmin[:] = ext[self._wmin_idx]
-        self._wmax[:] = ext[self._wmax_idx]
+        self._wmin[:] = ext[self._wmin_idx].reshape(self._wmin.shape)
+        self._wmax[:] = ext[self._wmax_idx].reshape(self._wmax.shape)
+        if self.n_envs == 1:
+            self._set_single(ext)
+        else:
+            self._set_batch(ext)
+
+    def _set_single(self, ext: np.ndarray) -> None:
+        self._thr[:] = ext[self._thr_idx]
+        gain = ext[self._gain_idx]
+        self._gain_incidence_by_phase[:] = self._incidence_by_phase * gain[None, :, None]
+        k = len(self._slot_index)
+        slot_of = {int(p): i for i, p in enumerate(self._slot_index)}
+        self._thr_slots[:] = 0.0
+        self._thr_slots[:, k] = self._thr
+        for col in self._t_cols:
+            self._thr_slots[col, slot_of[self._terms[col].threshold]] = self._thr[col]
+        self._gain_slots[:] = 0.0
+        self._gain_slots[:, k] = 1.0
+        for col in self._g_cols:
+            self._gain_slots[col, slot_of[self._terms[col].gain]] = 1.0
+
+    def _set_batch(self, ext: np.ndarray) -> None:
+        rows = self._thr_idx >= 0
+        self._thr_rows[rows] = ext[self._thr_idx[rows]]
+        slots = {int(p) for p in self._slot_index}
+        for gains, leg, terms in self._block_gains:
+            per_leg = gains.shape[0]
+            gains[:] = 0.0
+            for j, t in enumerate(terms):
+                g = ext[t.gain]
+                local = t.target - leg * per_leg
+                gains[local, j] = g
+                explicit = t.clip or t.window >= 0 or t.gain in slots or t.threshold in slots
+                if not explicit:
+                    gains[local, len(terms)] -= g * ext[t.threshold]  # folded threshold, on the bias row
 
     def param_index(self, name: str) -> int:
         """Index in `params` of a parameter named canonically, readably or by its SCONE label."""

@@ -174,6 +174,8 @@ class Topology(Node):
     source: str | None = Field(default=None, exclude=True, repr=False)
     # where each declaration was written (for "declared twice" and missing-declaration diagnostics)
     decl_spans: dict[str, Span] = Field(default_factory=dict, exclude=True, repr=False)
+    # statement order as written: (kind, index into its list, span) — for `fmt`
+    statements: list[tuple[str, int, Span | None]] = Field(default_factory=list, exclude=True, repr=False)
 
     # ---- convenient views (valid after checks) -------------------------------------------------
     @property
