@@ -18,10 +18,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from .gait_phase import GaitThresholds
 from .model import COORDINATES, MUSCLES
 from .recorder import Recorder
 from .reward import TERMS, RewardWeights, reward_terms
-from .gait_phase import GaitThresholds
 from .walker import InitialState, Push, Walker
 
 OBS_LAYOUT = (  # (block, size) in observation order; docs/ENV.md

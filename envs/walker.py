@@ -14,12 +14,13 @@ import mujoco
 import numpy as np
 
 from .gait_phase import GaitStateMachine, GaitThresholds
-from .model import COORDINATES, MUSCLES, H0918
+from .model import COORDINATES, H0918, MUSCLES
 from .recorder import Recorder
 
 FALL_COM_HEIGHT = 0.5  # m: whole-body COM below this is a fall (the reference gym's min_com_height)
 FALL_TORSO_HEIGHT = 0.9  # m: torso COM below this is a fall (the reference gym's min_head_height)
 MAX_ABS_QVEL = 1e3  # rad/s or m/s: anything faster is an exploded simulation
+_TIME_TOLERANCE_S = 1e-9  # far below a physics step, far above float rounding of t
 _BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
 
 
@@ -42,9 +43,10 @@ class Push:
             raise ValueError("push period must be longer than its duration")
 
     def active(self, t: float) -> bool:
-        if t < self.start_s:
+        # the tolerance keeps a pulse on whole control steps: 1.3 s must not read as 1.2999999 (one step late)
+        since = t - self.start_s + _TIME_TOLERANCE_S
+        if since < 0:
             return False
-        since = t - self.start_s
         if self.period_s is not None:
             since = math.fmod(since, self.period_s)
         return since < self.duration_s
@@ -126,6 +128,7 @@ class Walker:
         self.foot_force = np.zeros((2, 2))
         self.push_active = False
         self.time = 0.0
+        self.control_steps = 0
         self.error: str | None = None
         self.recorder: Recorder | None = None
         self._warning_counts = np.zeros(len(_BAD_WARNINGS), dtype=np.int64)
@@ -140,14 +143,14 @@ class Walker:
         q = np.array([state["values"][c] for c in COORDINATES])
         qd = np.array([state["velocities"][c] for c in COORDINATES])
         act = np.array([state["activations"][n] for n in MUSCLES])
-        if init.swap_legs:
-            q, qd, act = _swap(COORDINATES, q), _swap(COORDINATES, qd), _swap(MUSCLES, act)
         for name, offset in init.offsets.items():
             q[COORDINATES.index(name)] += offset
         if rng is not None and (init.position_noise > 0 or init.velocity_noise > 0):
             noisy = [0] + list(range(3, 9))  # pelvis tilt and the leg angles; never the pelvis translations
             q[noisy] += rng.normal(0.0, init.position_noise, len(noisy))
             qd += rng.normal(0.0, init.velocity_noise, 9)
+        if init.swap_legs:  # last, as in the reference gym: the swapped start mirrors the offset start
+            q, qd, act = _swap(COORDINATES, q), _swap(COORDINATES, qd), _swap(MUSCLES, act)
         qd[1] = target_speed
         for name, offset in init.velocity_offsets.items():
             qd[COORDINATES.index(name)] += offset
@@ -162,6 +165,7 @@ class Walker:
         d.ctrl[:18] = act
         mujoco.mj_forward(m, d)
         self.time = 0.0
+        self.control_steps = 0
         self.error = None
         self.excitation[:] = act
         self.prev_excitation[:] = act
@@ -210,7 +214,8 @@ class Walker:
         if self.recorder is not None:
             self.recorder.record(self, residual)
         mujoco.mj_step(self.model, d, nstep=self.substeps)
-        self.time += self.control_dt
+        self.control_steps += 1
+        self.time = self.control_steps * self.control_dt  # a running sum would drift off the step grid
         if not self._healthy():
             return False
         self._read_sensors()

@@ -92,6 +92,14 @@ def run(args) -> int:
         raise UserError(f"--speed must be a positive number of m/s, got {args.speed}")
     if not (args.duration > 0 and math.isfinite(args.duration)):
         raise UserError(f"--duration must be a positive number of seconds, got {args.duration}")
+    if not all(n >= 0 and math.isfinite(n) for n in args.noise):
+        raise UserError(f"--noise takes two standard deviations >= 0 (rad, rad/s), got {args.noise[0]} {args.noise[1]}")
+    if args.policy and not Path(args.policy).exists():
+        raise UserError(f"{args.policy}: no such policy file or run directory", hint="train one with `reflexdsl train`",
+                        exit_code=1)
+    for option, path, suffix in (("--sto", args.sto, ".sto"), ("--npz", args.npz, ".npz")):
+        if path and Path(path).suffix != suffix:  # checked now, not after a 25 s run
+            raise UserError(f"{option} {path}: the file name must end in {suffix}")
     pushes = []
     if args.push is not None:
         if args.push < 0 or not math.isfinite(args.push):
