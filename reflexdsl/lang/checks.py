@@ -233,11 +233,22 @@ def check_pathway_names(topo: Topology) -> Iterator[Diagnostic]:
 
 
 def check_pathway_terms(topo: Topology) -> Iterator[Diagnostic]:
-    for _block, p in topo.pathways():
-        label = p.target if p.source is None else f"{p.target} <- {p.source}"
-        if not p.senses and p.pd is None and p.const is None:
+    for block in topo.blocks:
+        for i, p in enumerate(block.pathways):
+            if p.senses or p.pd is not None or p.const is not None:
+                continue
+            nxt = block.pathways[i + 1] if i + 1 < len(block.pathways) else None
+            if (p.source is None and nxt is not None and nxt.source is None and p.target_span and nxt.target_span
+                    and nxt.target_span.line == p.target_span.line):
+                yield _d(topo, "E104", nxt.target_span,
+                         f"`{nxt.target}` after the target `{p.target}`: a source muscle needs the arrow",
+                         f"write `{p.target} <- {nxt.target}` for feedback from {nxt.target} onto {p.target}")
+                continue
+            label = p.target if p.source is None else f"{p.target} <- {p.source}"
             yield _d(topo, "E309", p.target_span, f"pathway `{label}` has no terms",
                      "add a term: length(...), velocity(...), force(...), pd(...) or const(...)")
+    for _block, p in topo.pathways():
+        label = p.target if p.source is None else f"{p.target} <- {p.source}"
         seen = set()
         for term in p.senses:
             if term.sense in seen:

@@ -134,7 +134,7 @@ def _excerpt(source: str | None, line: int | None, col: int | None, end_col: int
     rows = source.splitlines()
     if not 1 <= line <= len(rows):
         return []
-    text = rows[line - 1].replace("\t", " ")
+    text = "".join(c if c.isprintable() else ("?" if c != "\t" else " ") for c in rows[line - 1])
     if len(text) > 160:  # a pathological line (fuzzing, minified input): show a window around the column
         start = max(0, (col or 1) - 60)
         text = text[start:start + 120]

@@ -169,8 +169,11 @@ def _attach(units: list[_Unit], comments: list[Comment]) -> list[Comment]:
     tail: list[Comment] = []
     for c in comments:
         if c.own_line:
+            inside = [u for u in units if u.first < c.line <= u.last and u.code not in ("}",)]
             after = [u for u in units if u.first > c.line]
-            if after:
+            if inside:  # a comment in the middle of a multi-line statement goes before it
+                max(inside, key=lambda u: (u.first, units.index(u))).leading.append(c)
+            elif after:
                 min(after, key=lambda u: (u.first, units.index(u))).leading.append(c)
             else:
                 tail.append(c)

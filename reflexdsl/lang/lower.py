@@ -174,7 +174,7 @@ def lower(topo: Topology, dt: float = 0.005, residual: list[str] | None = None) 
             diagnostics.append(make(
                 "W601", topo.file, p.delay.span if p.delay else None,
                 f"delay {seconds * 1e3:g} ms is not a multiple of the control step {dt * 1e3:g} ms; "
-                f"it runs as {steps} steps ({steps * dt * 1e3:g} ms)",
+                f"it runs as {steps} step{'s' if steps != 1 else ''} ({steps * dt * 1e3:g} ms)",
                 f"use a multiple of {dt * 1e3:g} ms"))
         pi = len(pathways)
         src = p.source_name

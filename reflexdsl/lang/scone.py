@@ -20,7 +20,8 @@ from reflexdsl.lang.diagnostics import Diagnostic, ReflexError, Span, make
 from reflexdsl.lang.model import GAIT_PHASES, GAIT_SETTINGS
 from reflexdsl.lang.models import H0918
 
-_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|[{}\[\]=]|[^\s{}\[\]="]+')
+# a parameter literal may use [] brackets (`~0.5[0,1]`), so it is matched before `[` splits tokens
+_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|[-+0-9.eE]*~[-+0-9.eE]*[<\[(][^\s{}=\[\]<>()]*[>\])]|[{}\[\]=]|[^\s{}\[\]="]+')
 _NUM = r"[-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
 _PARAM = re.compile(rf"^(?P<mean>{_NUM})?~(?P<std>{_NUM})?(?:(?P<open>[<\[(])(?P<lo>{_NUM}),(?P<hi>{_NUM})(?P<close>[>\])]))?$")
 _CLOSE = {"<": ">", "[": "]", "(": ")"}
@@ -329,6 +330,7 @@ class _Importer:
             self.err(node, f"`{kind}` is not translated", "supported: MuscleReflex, DofReflex, ConditionalMuscleReflex")
             return None
         values: dict[str, Node] = dict(node.children)
+        errors_before = len(self.diagnostics)
         target_node = values.get("target")
         if target_node is None or target_node.scalar is None:
             self.err(node, f"{kind} without a target")
@@ -415,7 +417,7 @@ class _Importer:
         for key, child in node.children:
             if key not in used:
                 self.err(child, f"{kind} setting `{key}` is not translated")
-        if not parts:
+        if not parts and len(self.diagnostics) == errors_before:
             self.err(node, f"{kind} on `{target}` has no gains")
             return None
         needs_delay = any(not p.startswith("const(") for p in parts)

@@ -87,8 +87,10 @@ def parse(text: str, filename: str = "<string>") -> ParseResult:
     """Parse `.reflex` source.  Returns the tree (None on a syntax error) and the diagnostics."""
     comments = _collect_comments(text)
     if "\x00" in text:
-        line = text.count("\n", 0, text.index("\x00")) + 1
-        return ParseResult(None, comments, [make("E100", filename, Span(line, 1), "the file contains NUL bytes",
+        at = text.index("\x00")
+        line = text.count("\n", 0, at) + 1
+        col = at - (text.rfind("\n", 0, at) + 1) + 1
+        return ParseResult(None, comments, [make("E100", filename, Span(line, col), "the file contains NUL bytes",
                                                  "a .reflex file is plain UTF-8 text")])
     try:
         tree = _parser().parse(text)
@@ -105,6 +107,8 @@ def _slip(exc: UnexpectedInput, text: str) -> tuple[str, str, str] | None:
         tok = exc.token
         expected = set(exc.expected)
         prev = exc.token_history[-1] if exc.token_history else None
+        if "NUMBER" in expected and tok.type == "NAME" and tok.lower() in {"inf", "nan", "infinity"}:
+            return ("E107", f"`{tok}` is not a finite number", "bounds and values must be finite numbers")
         if tok.type == "NAME" and "ARROW" in expected and prev is not None and prev.type == "NAME":
             return ("E104", f"`{tok}` after the target `{prev}`: a source muscle needs the arrow",
                     f"write `{prev} <- {tok}` for feedback from {tok} onto {prev}")
@@ -113,8 +117,6 @@ def _slip(exc: UnexpectedInput, text: str) -> tuple[str, str, str] | None:
         if expected & {"NUMBER", "CONST"} and prev is not None and prev.type.startswith("KW_"):
             return ("E106", f"`{prev}` needs a value here, found {_describe(tok)}",
                     f"write a number after `{prev}`, e.g. `{prev} 0.5` or `{prev} 0.5 in [0, 1]`")
-        if "NUMBER" in expected and tok.type == "NAME" and tok.lower() in {"inf", "nan", "infinity"}:
-            return ("E107", f"`{tok}` is not a finite number", "bounds and values must be finite numbers")
     return None
 
 

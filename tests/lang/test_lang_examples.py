@@ -1,0 +1,27 @@
+"""Every examples/lang_*.py runs to completion (each is a small, self-checking script)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = sorted((ROOT / "examples").glob("lang_*.py"))
+
+
+def test_examples_exist():
+    assert {p.name for p in EXAMPLES} >= {"lang_write_topology.py", "lang_residual_slots.py",
+                                         "lang_replay_sensors.py", "lang_record_sensors.py"}
+
+
+@pytest.mark.parametrize("script", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+def test_example_runs(script, tmp_path):
+    args = {"lang_write_topology": [str(tmp_path)], "lang_record_sensors": [str(tmp_path / "rec.npz"), "0.2"]}
+    result = subprocess.run([sys.executable, str(script), *args.get(script.stem, [])], cwd=ROOT, capture_output=True,
+                            text=True, timeout=300, check=False)
+    assert result.returncode == 0, result.stdout + result.stderr
+    if script.stem == "lang_replay_sensors":
+        assert "kernel vs the recorded excitations: max |Δu| = 0.00e+00" in result.stdout
+    if script.stem == "lang_write_topology":
+        assert (tmp_path / "ankle_demo.png").stat().st_size > 10_000

@@ -1,0 +1,107 @@
+"""No input file ever produces a traceback: random bytes, truncations and mutations of real topologies
+either load (and then compile, step and format) or raise ReflexError with diagnostics."""
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from lang_support import TOPOLOGIES, shipped_text
+
+import reflexdsl
+from reflexdsl.cli import main
+from reflexdsl.lang.fmt import format_text
+from reflexdsl.lang.scone import import_scone
+
+SOURCES = [shipped_text("h0918_rs2"), shipped_text("h0918_gh2010")]
+FIXTURES = [(TOPOLOGIES.parent / "tests/lang/fixtures" / n).read_text() for n in ("rs2.scone", "gh2010m18.scone")]
+ALPHABET = "abcdefghijklmnopqrstuvwxyz_$0123456789.-+eE~<>[](){}=,# \n\t\"/*"
+TOKENS = ["<-", "in", "[", "]", "(", ")", "{", "}", ",", "~", "delay", "ms", "gain", "rest", "pd", "kp", "const",
+          "window", "during", "group", "residual", "$x", "1e999", "-", "0", "\n", "#", "trunk", "soleus", "S11111"]
+
+FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def exercise(text: str) -> None:
+    """Load; if valid, compile, step and format must work too."""
+    try:
+        topo = reflexdsl.loads(text, "fuzz.reflex")
+    except reflexdsl.ReflexError as exc:
+        assert exc.diagnostics and all(d.code for d in exc.diagnostics)
+        assert str(exc)
+        return
+    kernel = reflexdsl.compile(topo)
+    n = len(kernel.muscles)
+    sensors = {"length": np.ones((1, n)), "velocity": np.zeros((1, n)), "force": np.zeros((1, n)),
+               "trunk_pitch": np.zeros(1), "trunk_pitch_rate": np.zeros(1),
+               "dof_pos": np.zeros((1, len(kernel.dofs))), "dof_vel": np.zeros((1, len(kernel.dofs)))}
+    u = kernel.step(sensors, np.zeros((1, 2), dtype=int))
+    assert u.shape == (1, n) and np.all(np.isfinite(u))
+    formatted = format_text(text)
+    assert reflexdsl.loads(formatted).same_structure(topo)
+
+
+@FUZZ
+@given(st.binary(max_size=400))
+def test_random_bytes(tmp_path_factory, data):
+    path = tmp_path_factory.mktemp("fuzz") / "random.reflex"
+    path.write_bytes(data)
+    try:
+        reflexdsl.load(path)
+    except reflexdsl.ReflexError as exc:
+        assert exc.diagnostics
+
+
+@FUZZ
+@given(st.text(max_size=300))
+def test_random_text(text):
+    exercise(text)
+
+
+@FUZZ
+@given(st.sampled_from(SOURCES), st.floats(0, 1))
+def test_truncations(source, fraction):
+    exercise(source[: int(len(source) * fraction)])
+
+
+@FUZZ
+@given(st.sampled_from(SOURCES), st.lists(st.tuples(st.floats(0, 1), st.sampled_from(["insert", "delete", "replace",
+                                                                                         "token"]),
+                                                    st.sampled_from(ALPHABET), st.sampled_from(TOKENS)),
+                                          min_size=1, max_size=4))
+def test_mutations(source, edits):
+    text = source
+    for where, kind, char, token in edits:
+        i = int(where * len(text))
+        if kind == "insert":
+            text = text[:i] + char + text[i:]
+        elif kind == "delete":
+            text = text[:i] + text[i + 1:]
+        elif kind == "replace":
+            text = text[:i] + char + text[i + 1:]
+        else:
+            text = text[:i] + " " + token + " " + text[i:]
+    exercise(text)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.sampled_from(FIXTURES), st.floats(0, 1), st.sampled_from(ALPHABET + "\x00"))
+def test_scone_mutations(source, where, char):
+    i = int(where * len(source))
+    for text in (source[:i], source[:i] + char + source[i + 1:]):
+        try:
+            out = import_scone(text, "fuzz.scone")
+        except reflexdsl.ReflexError as exc:
+            assert exc.diagnostics
+            continue
+        try:
+            reflexdsl.loads(out)
+        except reflexdsl.ReflexError as exc:  # a valid SCONE value can still be an invalid topology
+            assert exc.diagnostics
+
+
+def test_cli_check_never_tracebacks(tmp_path, capsys):
+    for i, text in enumerate(["\x00\x01", "topology", "during {", SOURCES[0][:200], "@@@"]):
+        path = tmp_path / f"bad{i}.reflex"
+        path.write_text(text)
+        assert main(["check", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "E1" in err
