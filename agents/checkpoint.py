@@ -1,0 +1,110 @@
+"""Checkpoint files: one self-contained file per save, checksummed, written atomically.
+
+Layout of `RUN_DIR/checkpoints/step_<012d>.ckpt`:
+
+    reflexdsl-checkpoint 1\n
+    sha256 <64 hex digits of the payload>\n
+    <payload: torch.save of a tree of tensors, dicts, lists, str, int, float, bool, None>
+
+The payload holds no numpy objects or custom classes, so it loads with torch's `weights_only=True`
+(no arbitrary pickle code runs): a numpy array is stored as {"__ndarray__": tensor} and comes back as
+the same numpy array; numpy scalars come back as Python numbers, tuples as lists.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from reflexdsl.fileio import atomic_write
+
+MAGIC = b"reflexdsl-checkpoint 1\n"
+SUFFIX = ".ckpt"
+NAME = re.compile(r"^step_(\d+)\.ckpt$")
+NDARRAY = "__ndarray__"
+
+
+class CheckpointError(Exception):
+    """A checkpoint file that is missing, truncated, altered or not a checkpoint at all."""
+
+
+def checkpoint_dir(run_dir: Path) -> Path:
+    return Path(run_dir) / "checkpoints"
+
+
+def checkpoint_path(run_dir: Path, step: int) -> Path:
+    return checkpoint_dir(run_dir) / f"step_{step:012d}{SUFFIX}"
+
+
+def list_checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
+    """(step, path) of every checkpoint file in the run, oldest first."""
+    folder = checkpoint_dir(run_dir)
+    if not folder.is_dir():
+        return []
+    found = [(int(m.group(1)), p) for p in folder.iterdir() if (m := NAME.match(p.name))]
+    return sorted(found)
+
+
+def save_checkpoint(path: Path, payload: dict[str, Any]) -> Path:
+    buffer = io.BytesIO()
+    torch.save(_to_torch(payload), buffer)
+    data = buffer.getvalue()
+    digest = hashlib.sha256(data).hexdigest().encode()
+    atomic_write(Path(path), MAGIC + b"sha256 " + digest + b"\n" + data)
+    return Path(path)
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise CheckpointError(f"cannot read checkpoint {path}: {exc.strerror}") from None
+    if not raw.startswith(MAGIC):
+        raise CheckpointError(f"{path} is not a reflexdsl checkpoint (no header)")
+    header_end = raw.find(b"\n", len(MAGIC))
+    header = raw[len(MAGIC):header_end]
+    if header_end < 0 or not header.startswith(b"sha256 ") or len(header) != 7 + 64:
+        raise CheckpointError(f"{path}: damaged checkpoint header")
+    data = raw[header_end + 1:]
+    if hashlib.sha256(data).hexdigest().encode() != header[7:]:
+        raise CheckpointError(f"{path} is corrupt: its checksum does not match its content "
+                              f"({len(data)} payload bytes; the file was truncated or altered)")
+    try:
+        return _from_torch(torch.load(io.BytesIO(data), weights_only=True))
+    except Exception as exc:  # the checksum matched, so this is a writer bug or a foreign file
+        raise CheckpointError(f"{path}: checksum is fine but the payload does not load: {exc}") from None
+
+
+def prune_checkpoints(run_dir: Path, keep: int) -> None:
+    """Delete all but the newest `keep` checkpoints."""
+    for _, path in list_checkpoints(run_dir)[:-keep] if keep > 0 else []:
+        path.unlink(missing_ok=True)
+
+
+def _to_torch(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {key: _to_torch(value) for key, value in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_to_torch(value) for value in obj]
+    if isinstance(obj, np.ndarray):
+        return {NDARRAY: torch.from_numpy(np.ascontiguousarray(obj))}
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def _from_torch(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        if len(obj) == 1 and NDARRAY in obj:
+            return obj[NDARRAY].numpy()
+        return {key: _from_torch(value) for key, value in obj.items()}
+    if isinstance(obj, list):
+        return [_from_torch(value) for value in obj]
+    return obj

@@ -1,0 +1,267 @@
+"""`reflexdsl train`: learn a policy with MPO on the walker (residual, direct, dep) or a Gymnasium env.
+
+    reflexdsl train --mode residual --params topologies/h0918_rs2.speed1.2.params.json --speed 1.2 \\
+        --steps 2000000 --envs 4 --out runs/residual
+    reflexdsl train --env-id Pendulum-v1 --steps 20000 --out runs/pendulum
+    reflexdsl train --steps 4000000 --resume --out runs/residual      # continue a run to 4e6 steps
+
+RUN_DIR gets config.json, train.csv, eval.csv, tensorboard/, checkpoints/step_*.ckpt and, at the end,
+summary.json. `reflexdsl walk --policy RUN_DIR` runs the newest checkpoint's deterministic policy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from reflexdsl.errors import UserError
+
+DEFAULT_TOPOLOGY = "topologies/h0918_rs2.reflex"
+WALKER_MODES = ("residual", "direct", "dep")
+
+# run options that may differ when a run is resumed; everything else must match the saved run
+RESUMABLE_OPTIONS = ("eval_every", "eval_episodes", "checkpoint_every", "log_every", "save_replay",
+                     "progress", "tensorboard")
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "train", help="train an MPO policy (residual reflex, E2E, DEP-RL, or a Gymnasium env)",
+        description=__doc__.splitlines()[0], epilog="\n".join(__doc__.splitlines()[1:]),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    target = parser.add_mutually_exclusive_group()
+    target.add_argument("--mode", choices=WALKER_MODES,
+                        help="walker: residual (4 reflex residuals), direct (18 excitations, E2E-RL), "
+                             "dep (direct + DEP exploration, DEP-RL)")
+    target.add_argument("--env-id", metavar="ID", help="any registered Gymnasium env with Box spaces")
+    parser.add_argument("--topology", metavar="T", help=f"walker topology (default {DEFAULT_TOPOLOGY})")
+    parser.add_argument("--params", metavar="P", help="walker parameter file (default: the env's)")
+    parser.add_argument("--speed", type=float, metavar="V", help="walker target speed in m/s (default 1.2)")
+    parser.add_argument("--steps", type=_count, required=True, metavar="N",
+                        help="total env steps (transitions over all envs), e.g. 2e6")
+    parser.add_argument("--envs", type=_positive, metavar="K", help="parallel envs, one batched policy (default 1)")
+    parser.add_argument("--vector", choices=("auto", "sync", "async"),
+                        help="how the K envs step: in this process (sync) or in worker processes (async); "
+                             "auto = async for the walker with K >= 2 (default auto)")
+    parser.add_argument("--seed", type=int, metavar="S", help="seed for networks, sampling and envs (default 0)")
+    parser.add_argument("--eval-every", type=_count0, metavar="N", help="steps between evaluations (0: never)")
+    parser.add_argument("--eval-episodes", type=_positive, metavar="N", help="episodes per evaluation (default 3)")
+    parser.add_argument("--checkpoint-every", type=_count, metavar="N", help="steps between checkpoints "
+                        "(default 25000; a killed run loses at most this many steps)")
+    parser.add_argument("--log-every", type=_count, metavar="N", help="steps between train.csv rows")
+    parser.add_argument("--save-replay", action="store_true", default=None,
+                        help="also checkpoint the replay buffer (large; lets --resume keep learning at once)")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.NAME=VALUE", dest="overrides",
+                        help="override a hyperparameter, e.g. --set mpo.batch_size=100 (repeatable; "
+                             "see agents/config.py)")
+    parser.add_argument("--threads", type=_positive, metavar="N", help="torch threads for the updates (default 2 on a multi-core machine; see agents/threads.py)")
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                        help="show the progress bar (default: only on a terminal)")
+    parser.add_argument("--tensorboard", action=argparse.BooleanOptionalAction, default=None,
+                        help="write TensorBoard logs (default on)")
+    parser.add_argument("--resume", action="store_true", help="continue RUN_DIR from its newest checkpoint")
+    parser.add_argument("--out", required=True, metavar="RUN_DIR", help="run folder (new, or existing with --resume)")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from reflexdsl.agents.threads import setup_torch_threads
+
+    setup_torch_threads(args.threads)
+    out = Path(args.out)
+    if args.resume:
+        trainer = _resume(args, out)
+        if trainer is None:
+            return 0
+    else:
+        trainer = _fresh(args, out)
+    summary = trainer.train()
+    line = f"trained to step {summary['steps']} in {summary['session']['wall_s']:.1f} s"
+    if "return" in summary["last_eval"]:
+        line += f"; last eval return {summary['last_eval']['return']:.2f}"
+    print(f"{line}; checkpoint {out / summary['checkpoint']}")
+    return 0
+
+
+def _fresh(args, out: Path):
+    from reflexdsl.agents.config import HyperParameters
+    from reflexdsl.agents.trainer import RunOptions, write_run_config
+
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise UserError(f"run folder {out} already exists and is not empty",
+                        hint="add --resume to continue it, or choose a new --out")
+    spec = _env_spec(args)
+    hparams = HyperParameters.for_mode(spec.mode)
+    _apply_overrides(hparams, args.overrides)
+    walker = spec.mode != "gym"
+    n_envs = args.envs or 1
+    options = RunOptions(
+        steps=args.steps, n_envs=n_envs, seed=0 if args.seed is None else args.seed,
+        vectorization=_vectorization(args.vector or "auto", walker, n_envs),
+        eval_every=_default(args.eval_every, 50_000 if walker else 5_000),
+        eval_episodes=_default(args.eval_episodes, 3),
+        checkpoint_every=_default(args.checkpoint_every, 25_000),
+        log_every=_default(args.log_every, 5_000 if walker else 1_000),
+        save_replay=bool(args.save_replay), progress=args.progress,
+        tensorboard=_default(args.tensorboard, True))
+    trainer = _make_trainer(out, spec, hparams, options)
+    out.mkdir(parents=True, exist_ok=True)
+    write_run_config(out, spec, hparams, options)
+    return trainer
+
+
+def _resume(args, out: Path):
+    from reflexdsl.agents.checkpoint import CheckpointError, list_checkpoints, load_checkpoint
+    from reflexdsl.agents.config import HyperParameters
+    from reflexdsl.agents.environments import EnvSpec
+    from reflexdsl.agents.trainer import RunOptions
+
+    if not out.is_dir():
+        raise UserError(f"--resume: no run folder {out}", hint="start it without --resume first")
+    found = list_checkpoints(out)
+    if not found:
+        raise UserError(f"--resume: no checkpoint in {out / 'checkpoints'}",
+                        hint="the run never reached its first checkpoint; start a new --out")
+    step, path = found[-1]
+    try:
+        payload = load_checkpoint(path)
+    except CheckpointError as exc:
+        hint = f"delete it to resume from {found[-2][1].name}" if len(found) > 1 else "no older checkpoint exists"
+        raise UserError(str(exc), hint=hint, exit_code=1) from None
+    spec = EnvSpec.from_dict(payload["env"])
+    hparams = HyperParameters.from_dict(payload["hyperparameters"])
+    saved = payload["options"]
+    _check_unchanged(args, spec, saved)
+    if args.steps <= payload["counters"]["steps"]:
+        print(f"{out} is already at step {payload['counters']['steps']} >= --steps {args.steps}; nothing to do")
+        return None
+    options = RunOptions(**saved)
+    options.steps = args.steps
+    for name in RESUMABLE_OPTIONS:
+        value = getattr(args, name)
+        if value is not None:
+            setattr(options, name, value)
+    trainer = _make_trainer(out, spec, hparams, options)
+    trainer.restore(payload)
+    print(f"resuming {out} from {path.name} (step {step})")
+    return trainer
+
+
+def _check_unchanged(args, spec, saved: dict) -> None:
+    given = {"--mode": (args.mode, spec.mode if spec.mode != "gym" else None),
+             "--env-id": (args.env_id, spec.env_id), "--topology": (args.topology, spec.topology),
+             "--params": (args.params, spec.params), "--speed": (args.speed, spec.speed),
+             "--envs": (args.envs, saved["n_envs"]), "--seed": (args.seed, saved["seed"])}
+    for flag, (value, kept) in given.items():
+        if value is not None and value != kept:
+            raise UserError(f"--resume continues the run as it was started, with {flag} {kept}, not {value}",
+                            hint=f"drop {flag}, or start a new --out")
+    if args.vector is not None and args.vector != "auto" and args.vector != saved["vectorization"]:
+        raise UserError(f"--resume continues the run with --vector {saved['vectorization']}",
+                        hint="drop --vector, or start a new --out")
+    if args.overrides:
+        raise UserError("--resume keeps the run's hyperparameters; --set is not allowed",
+                        hint="start a new --out to change hyperparameters")
+
+
+def _env_spec(args):
+    from reflexdsl.agents.environments import EnvSpec
+
+    if args.env_id is not None:
+        for flag, value in (("--topology", args.topology), ("--params", args.params), ("--speed", args.speed)):
+            if value is not None:
+                raise UserError(f"{flag} is a walker option; it does not apply to --env-id {args.env_id}")
+        _check_gym_id(args.env_id)
+        return EnvSpec(mode="gym", env_id=args.env_id)
+    if args.mode is None:
+        raise UserError("choose what to train: --mode residual|direct|dep (the walker) or --env-id ID "
+                        "(a Gymnasium env)")
+    topology = args.topology or DEFAULT_TOPOLOGY
+    if not Path(topology).is_file():
+        raise UserError(f"topology file not found: {topology}",
+                        hint="pass --topology PATH to a .reflex file (run from the repository root for the default)")
+    if args.params is not None and not Path(args.params).is_file():
+        raise UserError(f"parameter file not found: {args.params}")
+    speed = 1.2 if args.speed is None else args.speed
+    if not speed > 0:
+        raise UserError(f"--speed must be a positive speed in m/s, got {speed}")
+    return EnvSpec(mode=args.mode, topology=topology, params=args.params, speed=speed)
+
+
+def _check_gym_id(env_id: str) -> None:
+    import gymnasium as gym
+
+    try:
+        gym.spec(env_id)
+    except gym.error.Error as exc:
+        raise UserError(f"--env-id {env_id}: {exc}", hint="e.g. Pendulum-v1, MountainCarContinuous-v0") from None
+
+
+def _make_trainer(out: Path, spec, hparams, options):
+    import gymnasium as gym
+
+    from reflexdsl.agents.trainer import Trainer
+
+    try:
+        return Trainer(out, spec, hparams, options)
+    except ValueError as exc:  # spaces MPO cannot handle
+        raise UserError(f"{spec.describe()}: {exc}") from None
+    except gym.error.DependencyNotInstalled as exc:
+        raise UserError(f"{spec.describe()}: {exc}", exit_code=1) from None
+    except RuntimeError as exc:
+        if "reflexdsl.envs.make" in str(exc):
+            raise UserError(f"--mode {spec.mode}: the walker env is not available in this checkout "
+                            "(reflexdsl.envs.make is missing)", exit_code=1) from None
+        raise
+
+
+def _apply_overrides(hparams, overrides: list[str]) -> None:
+    for assignment in overrides:
+        try:
+            hparams.override(assignment)
+        except ValueError as exc:
+            raise UserError(f"--set {assignment}: {exc}", hint="names are the fields of agents/config.py") from None
+    try:
+        hparams.validate()
+    except ValueError as exc:
+        raise UserError(f"--set: {exc}") from None
+
+
+def _vectorization(choice: str, walker: bool, n_envs: int) -> str:
+    if choice != "auto":
+        return choice
+    return "async" if walker and n_envs >= 2 else "sync"
+
+
+def _default(value, fallback):
+    return fallback if value is None else value
+
+
+def _count(text: str) -> int:
+    """A positive whole number; accepts 2e6."""
+    value = _number(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive whole number, got {text}")
+    return value
+
+
+def _count0(text: str) -> int:
+    value = _number(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be zero or a positive whole number, got {text}")
+    return value
+
+
+def _positive(text: str) -> int:
+    return _count(text)
+
+
+def _number(text: str) -> int:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not math.isfinite(value) or value != int(value):
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+    return int(value)

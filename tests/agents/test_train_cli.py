@@ -1,0 +1,231 @@
+"""`reflexdsl train` end to end: the options a user will get wrong, resume, interruption, learning."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from reflexdsl.agents.checkpoint import list_checkpoints, load_checkpoint
+
+from reflexdsl.cli import main
+
+REPO = Path(__file__).resolve().parents[2]
+TOPOLOGY = str(REPO / "topologies" / "h0918_rs2.reflex")
+REFLEXDSL = str(Path(sys.executable).with_name("reflexdsl"))
+# a small schedule that exercises every piece (updates, eval, checkpoints) in a few seconds
+QUICK = ["--env-id", "Pendulum-v1", "--eval-episodes", "1", "--no-tensorboard",
+         "--set", "mpo.hidden_sizes=32,32", "--set", "mpo.batch_size=32", "--set", "mpo.steps_before_batches=100",
+         "--set", "mpo.steps_between_batches=50", "--set", "mpo.batch_iterations=2"]
+
+
+def rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def fails(capsys, argv, code, *messages):
+    """Run the CLI expecting a user error: exit code and message, never a traceback."""
+    try:
+        got = main(argv)
+    except SystemExit as exc:  # argparse's own usage errors
+        got = exc.code
+    err = capsys.readouterr().err
+    assert got == code, err
+    for message in messages:
+        assert message in err, err
+    assert "Traceback" not in err
+    return err
+
+
+@pytest.mark.parametrize("argv, code, messages", [
+    (["--env-id", "Pendulum-v1", "--steps", "-5"], 2, ["--steps", "must be a positive whole number"]),
+    (["--env-id", "Pendulum-v1", "--steps", "lots"], 2, ["expected a whole number"]),
+    (["--mode", "walk", "--steps", "10"], 2, ["invalid choice: 'walk'"]),
+    (["--steps", "10"], 2, ["choose what to train"]),
+    (["--mode", "residual", "--env-id", "Pendulum-v1", "--steps", "10"], 2, ["not allowed with argument"]),
+    (["--mode", "residual", "--topology", "nope.reflex", "--steps", "10"], 2, ["topology file not found: nope.reflex"]),
+    (["--mode", "direct", "--topology", TOPOLOGY, "--params", "nope.json", "--steps", "10"], 2,
+     ["parameter file not found: nope.json"]),
+    (["--mode", "residual", "--topology", TOPOLOGY, "--speed", "-1", "--steps", "10"], 2, ["--speed must be a positive speed in m/s, got -1.0"]),
+    (["--env-id", "NoSuchEnv-v0", "--steps", "10"], 2, ["--env-id NoSuchEnv-v0", "hint: e.g. Pendulum-v1"]),
+    (["--env-id", "CartPole-v1", "--steps", "10"], 2, ["CartPole-v1", "Box (continuous) action space"]),
+    (["--env-id", "Pendulum-v1", "--topology", TOPOLOGY, "--steps", "10"], 2, ["--topology is a walker option"]),
+    (["--env-id", "Pendulum-v1", "--steps", "10", "--set", "batch_size=5"], 2, ["expected SECTION.NAME=VALUE"]),
+    (["--env-id", "Pendulum-v1", "--steps", "10", "--set", "mpo.batchsize=5"], 2, ["unknown hyperparameter"]),
+    (["--env-id", "Pendulum-v1", "--steps", "10", "--set", "mpo.batch_size=big"], 2, ["expected a value like 100"]),
+    (["--env-id", "Pendulum-v1", "--steps", "10", "--set", "mpo.batch_size=0"], 2, ["mpo.batch_size must be positive"]),
+    (["--env-id", "Pendulum-v1", "--steps", "10", "--envs", "0"], 2, ["--envs", "must be a positive whole number"]),
+])
+def test_bad_options(tmp_path, capsys, argv, code, messages):
+    fails(capsys, ["train", *argv, "--out", str(tmp_path / "run")], code, *messages)
+    assert not (tmp_path / "run").exists()  # nothing written for a refused command
+
+
+def test_speed_message(tmp_path, capsys):
+    fails(capsys, ["train", "--mode", "residual", "--topology", TOPOLOGY, "--speed", "0", "--steps", "10",
+                   "--out", str(tmp_path / "r")], 2, "--speed must be a positive speed in m/s, got 0.0")
+
+
+def test_existing_run_folder_needs_resume(tmp_path, capsys):
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "notes.txt").write_text("mine")
+    fails(capsys, ["train", "--env-id", "Pendulum-v1", "--steps", "10", "--out", str(tmp_path / "run")], 2,
+          "already exists and is not empty", "hint: add --resume")
+
+
+def test_resume_without_a_run_or_a_checkpoint(tmp_path, capsys):
+    fails(capsys, ["train", "--steps", "10", "--resume", "--out", str(tmp_path / "none")], 2, "no run folder")
+    (tmp_path / "empty").mkdir()
+    fails(capsys, ["train", "--steps", "10", "--resume", "--out", str(tmp_path / "empty")], 2, "no checkpoint in")
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    """A 400-step run with checkpoints at 200 and 400."""
+    out = tmp_path_factory.mktemp("short") / "run"
+    assert main(["train", *QUICK, "--steps", "400", "--checkpoint-every", "200", "--eval-every", "200",
+                 "--out", str(out)]) == 0
+    return out
+
+
+def test_a_run_writes_logs_checkpoints_and_a_summary(short_run):
+    assert [step for step, _ in list_checkpoints(short_run)] == [200, 400]
+    assert [r["step"] for r in rows(short_run / "eval.csv")] == ["0", "200", "400"]
+    train = rows(short_run / "train.csv")
+    assert train[-1]["step"] == "400" and float(train[-1]["updates"]) > 0
+    assert {"steps_per_s", "episode_return", "share_sim", "share_update", "critic/loss"} <= set(train[-1])
+    assert (short_run / "config.json").exists() and (short_run / "summary.json").exists()
+
+
+def test_resume_continues_from_the_exact_step_with_identical_weights(short_run, tmp_path, capsys):
+    run = tmp_path / "run"
+    subprocess.run(["cp", "-r", str(short_run), str(run)], check=True)
+    saved = load_checkpoint(list_checkpoints(run)[-1][1])
+    # without the replay buffer, learning pauses for steps_before_batches (100) new steps after a resume,
+    # so a 50-step continuation must carry the weights through unchanged
+    assert main(["train", "--steps", "450", "--resume", "--out", str(run)]) == 0
+    assert "resuming" in capsys.readouterr().out
+    resumed = load_checkpoint(list_checkpoints(run)[-1][1])
+    assert resumed["counters"]["steps"] == 450 and resumed["counters"]["updates"] == saved["counters"]["updates"]
+    for part in ("actor", "critic", "target_actor", "target_critic"):
+        for key, value in saved["agent"][part].items():
+            assert torch.equal(resumed["agent"][part][key], value), (part, key)
+    for key, value in saved["agent"]["duals"].items():
+        assert torch.equal(resumed["agent"]["duals"][key], value)
+    assert [r["step"] for r in rows(run / "eval.csv")] == ["0", "200", "400", "450"]
+    # asking for fewer steps than the run has is not an error, just nothing to do
+    assert main(["train", "--steps", "300", "--resume", "--out", str(run)]) == 0
+    assert "nothing to do" in capsys.readouterr().out
+
+
+def test_resume_with_the_replay_buffer_keeps_learning_at_once(tmp_path):
+    run = tmp_path / "run"
+    assert main(["train", *QUICK, "--steps", "300", "--eval-every", "0", "--save-replay", "--out", str(run)]) == 0
+    before = load_checkpoint(list_checkpoints(run)[-1][1])
+    assert before["replay"]["size"] == 300 - 4  # gym default n_step 5: the last 4 steps are still in the window
+    assert main(["train", "--steps", "400", "--resume", "--out", str(run)]) == 0
+    after = load_checkpoint(list_checkpoints(run)[-1][1])
+    assert after["counters"]["updates"] > before["counters"]["updates"]
+
+
+def test_resume_refuses_changed_settings(short_run, capsys):
+    fails(capsys, ["train", "--steps", "900", "--seed", "5", "--resume", "--out", str(short_run)], 2,
+          "with --seed 0, not 5", "hint: drop --seed")
+    fails(capsys, ["train", "--steps", "900", "--set", "mpo.batch_size=8", "--resume", "--out", str(short_run)], 2,
+          "--set is not allowed")
+    fails(capsys, ["train", "--mode", "direct", "--steps", "900", "--resume", "--out", str(short_run)], 2,
+          "--mode")
+
+
+def test_a_corrupt_checkpoint_is_reported(short_run, tmp_path, capsys):
+    run = tmp_path / "run"
+    subprocess.run(["cp", "-r", str(short_run), str(run)], check=True)
+    newest = list_checkpoints(run)[-1][1]
+    newest.write_bytes(newest.read_bytes()[:-1000])
+    fails(capsys, ["train", "--steps", "900", "--resume", "--out", str(run)], 1,
+          "is corrupt: its checksum does not match", "hint: delete it to resume from step_000000000200.ckpt")
+
+
+def test_interrupted_run_saves_a_checkpoint_and_resumes(tmp_path):
+    """Ctrl-C: the run saves where it is and exits 130; --resume continues from that step."""
+    run = tmp_path / "run"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    child = subprocess.Popen([REFLEXDSL, "train", *QUICK, "--steps", "1000000", "--checkpoint-every", "300",
+                              "--eval-every", "0", "--out", str(run)], stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 120
+    while not list_checkpoints(run) and child.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    child.send_signal(signal.SIGINT)
+    _, err = child.communicate(timeout=60)
+    assert child.returncode == 130, err
+    assert "interrupted at step" in err and "Traceback" not in err
+    step = max(s for s, _ in list_checkpoints(run))
+    assert step >= 300 and f"interrupted at step {step}" in err
+    done = subprocess.run([REFLEXDSL, "train", "--steps", str(step + 100), "--resume", "--out", str(run)],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert f"(step {step})" in done.stdout
+    assert max(s for s, _ in list_checkpoints(run)) == step + 100
+
+
+LEARN = ["--env-id", "Pendulum-v1", "--steps", "4000", "--seed", "0", "--eval-every", "4000", "--eval-episodes", "3",
+         "--no-tensorboard", "--set", "mpo.steps_before_batches=500", "--set", "mpo.steps_between_batches=1",
+         "--set", "mpo.batch_iterations=1", "--set", "mpo.n_step=3", "--set", "mpo.lr_actor=1e-3",
+         "--set", "mpo.lr_critic=1e-3", "--set", "mpo.target_coeff=0.05", "--set", "mpo.epsilon_mean=1e-2"]
+
+
+@pytest.fixture(scope="module")
+def learned(tmp_path_factory):
+    """Pendulum-v1 with one minibatch per step, a faster target and a looser mean constraint (so a CI
+    budget of 4000 steps suffices); the paper's 2 x 256 networks."""
+    out = tmp_path_factory.mktemp("learn") / "pendulum"
+    assert main(["train", *LEARN, "--out", str(out)]) == 0
+    return out
+
+
+def test_mpo_learns_pendulum(learned):
+    evals = rows(learned / "eval.csv")
+    before, after = float(evals[0]["return"]), float(evals[-1]["return"])
+    assert evals[0]["step"] == "0" and evals[-1]["step"] == "4000"
+    assert before < -1000  # the untrained policy does not swing the pendulum up
+    assert after > -600 and after - before > 500, (before, after)
+
+
+def test_loaded_policy_acts_like_the_evaluated_one(learned):
+    import gymnasium as gym
+    from reflexdsl.agents import load_policy
+    from reflexdsl.agents.evaluation import run_episodes
+    from reflexdsl.agents.trainer import EVAL_SEED_OFFSET
+
+    policy = load_policy(learned)
+    assert policy.mode == "gym" and policy.config["env_id"] == "Pendulum-v1" and policy.config["step"] == 4000
+    single = policy.act(np.zeros(3))
+    batch = policy.act(np.zeros((5, 3)))
+    assert single.shape == (1,) and batch.shape == (5, 1) and np.all(np.abs(batch) <= 2.0)
+    assert np.array_equal(policy.act(np.ones(3)), policy.act(np.ones(3)))  # deterministic
+    with pytest.raises(ValueError, match="expected observations of shape"):
+        policy.act(np.zeros(4))
+    result = run_episodes(gym.make("Pendulum-v1"), policy.act, 3, seed=EVAL_SEED_OFFSET)
+    assert result["return"] == pytest.approx(float(rows(learned / "eval.csv")[-1]["return"]), rel=1e-4)
+    same_file = load_policy(list_checkpoints(learned)[-1][1])
+    assert np.array_equal(same_file.act(np.ones(3)), policy.act(np.ones(3)))
+
+
+def test_load_policy_reports_bad_paths(tmp_path):
+    from reflexdsl.agents import CheckpointError, load_policy
+
+    with pytest.raises(CheckpointError, match="no such policy file or run folder"):
+        load_policy(tmp_path / "nothing")
+    with pytest.raises(CheckpointError, match="no checkpoint in"):
+        load_policy(tmp_path)
+    (tmp_path / "x.ckpt").write_text("hello")
+    with pytest.raises(CheckpointError, match="not a reflexdsl checkpoint"):
+        load_policy(tmp_path / "x.ckpt")
