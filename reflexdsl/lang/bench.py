@@ -4,6 +4,8 @@ For each batch size the kernel steps over a cycle of pre-generated random sensor
 without a residual action; rounds are interleaved and the best round is kept (the machine is shared).
 The interpreter runs the same inputs at one env and at 64 envs (it is linear in envs; 1024 would take
 minutes).  Reported: µs per step, µs per env-step, and the interpreter/kernel ratio at the same batch.
+Times are this process's CPU time by default (the machine is shared with long optimizations, whose
+scheduling would otherwise dominate wall-clock numbers); `--wall` uses the wall clock.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ def register_bench(subparsers) -> None:
     p.add_argument("--budget", type=float, default=0.2, metavar="S",
                    help="seconds per kernel measurement and round (default 0.2)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--wall", action="store_true", help="time with the wall clock instead of CPU time")
     p.set_defaults(func=run)
 
 
@@ -39,20 +42,21 @@ def _inputs(rng, n_envs: int, n_muscles: int, n_dofs: int, k: int, count: int):
     return out
 
 
-def _time_steps(step, inputs, residual: bool, seconds: float) -> float:
-    """Best-effort µs per call over whole passes through `inputs` until `seconds` have passed."""
+def _time_steps(step, inputs, residual: bool, seconds: float, clock=time.process_time) -> float:
+    """µs per call over whole passes through `inputs` until `seconds` of `clock` have passed."""
     n = 0
-    start = time.perf_counter()
+    start = clock()
     while True:
         for sensors, phase, action in inputs:
             step(sensors, phase, action if residual else None)
         n += len(inputs)
-        elapsed = time.perf_counter() - start
+        elapsed = clock() - start
         if elapsed >= seconds:
             return elapsed / n * 1e6
 
 
-def measure(topology: str, envs: list[int], repeats: int = 5, budget: float = 0.2, seed: int = 0) -> dict:
+def measure(topology: str, envs: list[int], repeats: int = 5, budget: float = 0.2, seed: int = 0,
+            wall: bool = False) -> dict:
     import numpy as np
 
     from reflexdsl.lang.api import compile as compile_topology
@@ -72,15 +76,16 @@ def measure(topology: str, envs: list[int], repeats: int = 5, budget: float = 0.
         if n not in feeds:
             feeds[n] = _inputs(rng, n, len(kernels[envs[0]].muscles), len(kernels[envs[0]].dofs),
                                len(kernels[envs[0]].residual_names), 16)
+    clock = time.perf_counter if wall else time.process_time
     best: dict[tuple[str, int], float] = {}
     for _ in range(repeats):
         for n in envs:
             for residual in (False, True):
                 key = ("kernel+residual" if residual else "kernel", n)
-                t = _time_steps(kernels[n].step, feeds[n], residual, budget)
+                t = _time_steps(kernels[n].step, feeds[n], residual, budget, clock)
                 best[key] = min(best.get(key, float("inf")), t)
         for n in interp_envs:
-            t = _time_steps(interps[n].step, feeds[n][:4 if n == 1 else 1], False, budget / 4)
+            t = _time_steps(interps[n].step, feeds[n][:4 if n == 1 else 1], False, budget / 4, clock)
             best[("interpreter", n)] = min(best.get(("interpreter", n), float("inf")), t)
     return {"topology": topo.name, "terms": len(kernels[envs[0]].plan.terms), "best_us": best,
             "interp_envs": interp_envs}
@@ -99,10 +104,11 @@ def run(args) -> int:
         raise UserError("--envs needs positive batch sizes", hint="e.g. --envs 1,64,1024")
     if args.repeats < 1 or not args.budget > 0:
         raise UserError("--repeats and --budget must be positive")
-    result = measure(args.topology, envs, args.repeats, args.budget, args.seed)
+    result = measure(args.topology, envs, args.repeats, args.budget, args.seed, args.wall)
     best = result["best_us"]
     print(f"kernel benchmark: {result['topology']} ({result['terms']} terms), best of {args.repeats} rounds, "
-          f"python {platform.python_version()}, numpy {__import__('numpy').__version__}")
+          f"{'wall clock' if args.wall else 'CPU time'}, python {platform.python_version()}, "
+          f"numpy {__import__('numpy').__version__}")
     print(f"{'n_envs':>7} {'variant':<16} {'µs/step':>10} {'µs/env-step':>12} {'× interpreter':>14}")
     interp_per_env = {n: best[("interpreter", n)] / n for n in result["interp_envs"]}
     for n in envs:

@@ -26,7 +26,7 @@ class BlockCode:
     rows: tuple[int, int]  # term rows in `gathered` (the bias row follows)
     n_explicit: int  # rows that subtract their threshold at run time
     n_clip: int  # of those, the first n_clip are clipped
-    first_of_leg: bool  # writes its leg's output instead of adding to it
+    always_active: bool = False  # its group has every phase: no phase mask
 
 
 HEADER = '''\
@@ -63,7 +63,7 @@ def _windows() -> list[str]:
 
 def step_source(*, name: str, n_envs: int, n_terms: int, n_windows: int, n_slots: int, history: int, dt: float,
                 sensor_keys: list[str], n_clip: int = 0, blocks: list[BlockCode] | None = None,
-                has_thr_slots: bool, has_gain_slots: bool) -> str:
+                legs: list[int] | None = None, n_rows: int = 0, has_thr_slots: bool, has_gain_slots: bool) -> str:
     """Source defining `step(sensors, phase, residual=None)`; it runs with the kernel's namespace as globals.
 
     One env: `n_clip` leading terms are clipped.  A batch: `blocks` describes each (group, leg) block."""
@@ -71,7 +71,7 @@ def step_source(*, name: str, n_envs: int, n_terms: int, n_windows: int, n_slots
     if not single:
         return HEADER.format(name=name, n_envs=n_envs, n_terms=n_terms, n_windows=n_windows, n_slots=n_slots,
                              history=history, dt=dt) + _batch_source(
-            sensor_keys, blocks or [], n_windows, n_slots, has_thr_slots, has_gain_slots)
+            sensor_keys, blocks or [], legs or [], n_windows, n_slots, has_thr_slots, has_gain_slots)
     body: list[str] = [
         "h = state[0] + 1",
         "if h == history:",
@@ -82,11 +82,13 @@ def step_source(*, name: str, n_envs: int, n_terms: int, n_windows: int, n_slots
     body += [
         "if state[1]:  # the env was reset since the last step: fill its history with this sample",
         "    fill_fresh(h)",
-        "flat.take(index[h], out=gathered)",
+        "flat.take(index[h], out=gathered, mode='clip')  # mode clip: out= is not buffered",
     ]
     if n_slots:
         body += [
             "if residual is not None:",
+            "    if type(residual) is not ndarray:",
+            "        residual = asarray(residual, dtype=float)",
             "    if residual.shape != residual_shape:",
             "        raise_residual_shape(residual)",
             "    multiply(residual, residual_scale, out=res_2d)  # res_aug = [λ·a..., 1]",
@@ -105,7 +107,21 @@ def step_source(*, name: str, n_envs: int, n_terms: int, n_windows: int, n_slots
     if n_clip:
         body += [f"maximum(x_clip, 0.0, out=x_clip)  # the first {n_clip} terms are clipped"]
     if n_windows:
-        body += _windows()
+        # a few windows: plain Python comparisons beat ten tiny numpy calls
+        body += [
+            "# windows (ConditionalMuscleReflex): outside [min, max] and moving further out -> only the constant",
+            "if residual is not None and w_slots:",
+            "    wmin_now, wmax_now = window_bounds(res)",
+            "else:",
+            "    wmin_now, wmax_now = wmin_list, wmax_list",
+        ]
+        for i in range(n_windows):
+            body += [
+                f"q = gathered.item({n_terms + i})",
+                f"v = gathered.item({n_terms + n_windows + i})",
+                f"if (q > wmax_now[{i}] and v > 0.0) or (q < wmin_now[{i}] and v < 0.0):",
+                f"    x[wcols_{i}] = 0.0",
+            ]
     if n_slots and has_gain_slots:
         body += [
             "if residual is not None:  # gain0·(1 + λa) on slot gains",
@@ -131,7 +147,7 @@ def step_source(*, name: str, n_envs: int, n_terms: int, n_windows: int, n_slots
     return text
 
 
-def _batch_source(sensor_keys: list[str], blocks: list[BlockCode], n_windows: int, n_slots: int,
+def _batch_source(sensor_keys: list[str], blocks: list[BlockCode], legs: list[int], n_windows: int, n_slots: int,
                   has_thr_slots: bool, has_gain_slots: bool) -> str:
     parts = []
     for key in sensor_keys:
@@ -148,18 +164,20 @@ def _batch_source(sensor_keys: list[str], blocks: list[BlockCode], n_windows: in
         f"concatenate(({', '.join(parts)}), axis=0, out=rows[h])",
         "if state[1]:  # envs reset since the last step: fill their history with this sample",
         "    fill_fresh(h)",
-        "take(flat, index[h], axis=0, out=gathered)",
+        "take(flat, index[h], axis=0, out=gathered, mode='clip')  # every row's delayed value, (rows, n_envs)",
     ]
     if n_slots:
         body += [
             "if residual is not None:",
+            "    if type(residual) is not ndarray:",
+            "        residual = asarray(residual, dtype=float)",
             "    if residual.shape != residual_shape:",
             "        raise_residual_shape(residual)",
             "    multiply(residual.T, residual_scale, out=res)  # λ·a as (slots, n_envs)",
         ]
     for i, b in enumerate(blocks):
         if b.n_explicit:
-            body += [f"subtract(xe_{i}, thr_{i}, out=xe_{i})  # rows {b.rows[0]}:{b.rows[0] + b.n_explicit}"]
+            body += [f"subtract(xe_{i}, thr_{i}, out=xe_{i})  # block {i}: rows {b.rows[0]}:{b.rows[0] + b.n_explicit}"]
     if n_slots and has_thr_slots:
         body += [
             "if residual is not None:  # thr0·(1 + λa) on slot thresholds",
@@ -180,18 +198,18 @@ def _batch_source(sensor_keys: list[str], blocks: list[BlockCode], n_windows: in
         "    raise ValueError('phase values must be 0..4 (EarlyStance..Landing)')",
         "multiply(phase[:, 0], 5, out=codes)",
         "add(codes, phase[:, 1], out=codes)",
-        "take(block_active_by_code, codes, axis=1, out=active)  # (blocks, n_envs): 0/1",
+        "take(block_active_by_code, codes, axis=1, out=active, mode='clip')  # (blocks, n_envs): 0/1",
     ]
     for i, b in enumerate(blocks):
-        body += [f"matmul(gains_{i}, xa_{i}, out=part_{i})  # block {i}: rows {b.rows[0]}:{b.rows[1]} + bias"]
-        if b.first_of_leg:
-            body += [f"multiply(part_{i}, active_{i}, out=u_leg_{i})"]
+        if b.always_active:
+            body += [f"# block {i}: rows {b.rows[0]}:{b.rows[1]} are active in every phase"]
         else:
-            body += [f"multiply(part_{i}, active_{i}, out=part_{i})", f"add(u_leg_{i}, part_{i}, out=u_leg_{i})"]
+            body += [f"multiply(xa_{i}, active_{i}, out=xa_{i})  # block {i}: rows {b.rows[0]}:{b.rows[1]} (bias last)"]
+    for li in legs:
+        body += [f"matmul(leg_gains_{li}, leg_rows_{li}, out=u_leg_{li})  # leg {li}: (muscles, rows) @ (rows, n_envs)"]
     body += [
         "maximum(u_t, out_lo, out=u_t)",
         "minimum(u_t, out_hi, out=u_t)",
-        "copyto(u, u_t.T)",
-        "return u",
+        "return u  # = u_t.T, a (n_envs, muscles) view of the (muscles, n_envs) buffer",
     ]
     return "\n\ndef step(sensors, phase, residual=None):\n" + "".join(f"    {line}\n" for line in body)

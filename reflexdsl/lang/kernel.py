@@ -4,12 +4,14 @@
     u = kernel.step(sensors, phase, residual=None)        # (n_envs, n_muscles), clamped to the output range
 
 Per step, with no Python loop over pathways: the sensors are written once into a ring buffer of
-`history` samples per env; one `take` through a per-head index table gathers every term's delayed value;
-thresholds are subtracted, the clipped terms (a prefix) are cut at 0, windows gate their terms, residual
-slots scale their gains or thresholds, and one `dot`/`matmul` with the gain·incidence matrix (per phase
-pair for one env, times a gathered phase mask for a batch) sums the terms onto the muscles.
+`history` samples per env; one `take` through a per-head index table gathers every delayed value;
+thresholds are subtracted, the clipped terms are cut at 0, windows gate their terms, residual slots scale
+their gains or thresholds, and a `dot` (one env: a gain·incidence matrix per phase pair) or one `matmul`
+per leg (a batch: rows scaled by their group's phase activity) sums the terms onto the muscles.  See
+codegen.py for the two layouts.
 
 The returned array is a buffer owned by the kernel and overwritten by the next `step`: copy it to keep it.
+For n_envs > 1 it is the transposed view of a (muscles, n_envs) buffer, not C-contiguous.
 """
 
 from __future__ import annotations
@@ -58,6 +60,8 @@ class Kernel:
         self._wmax_idx = np.array([w.pos_max for w in plan.windows], dtype=np.intp)
         W = len(plan.windows)
         single = self.n_envs == 1
+        self._wmin_list: list[float] = [0.0] * W  # the same as Python floats (one env's window test)
+        self._wmax_list: list[float] = [0.0] * W
         self._wmin = np.zeros(W) if single else np.zeros((W, 1))
         self._wmax = np.zeros(W) if single else np.zeros((W, 1))
         residual_shape = (1, k) if single else (self.n_envs, k)
@@ -84,7 +88,8 @@ class Kernel:
             "concatenate": np.concatenate, "take": np.take, "subtract": np.subtract, "maximum": np.maximum,
             "minimum": np.minimum, "multiply": np.multiply, "add": np.add, "matmul": np.matmul, "dot": np.dot,
             "greater": np.greater, "less": np.less, "logical_and": np.logical_and, "copyto": np.copyto,
-            "logical_or": np.logical_or, "logical_not": np.logical_not,
+            "logical_or": np.logical_or, "logical_not": np.logical_not, "ndarray": np.ndarray,
+            "asarray": np.asarray,
             "n_envs": self.n_envs, "history": plan.history, "state": self._state,
             "out_lo": plan.output[0], "out_hi": plan.output[1], "wmin": self._wmin, "wmax": self._wmax,
             "b_out": np.zeros(bshape, dtype=bool), "b_dir": np.zeros(bshape, dtype=bool),
@@ -164,6 +169,7 @@ class Kernel:
             "wcols": np.array([i for i, t in enumerate(terms) if t.window >= 0], dtype=np.intp),
             "wmap": np.array([t.window for t in terms if t.window >= 0], dtype=np.intp),
             "gain_incidence_by_phase": list(self._gain_incidence_by_phase),
+            "wmin_list": self._wmin_list, "wmax_list": self._wmax_list,
             "res_aug": res_aug, "res_2d": res_aug[:k].reshape(1, k), "res": res_aug,
             "thr_slots": self._thr_slots, "gain_slots": self._gain_slots,
             "thr_now": np.zeros(T), "gain_now": np.zeros(T),
@@ -171,6 +177,8 @@ class Kernel:
         for key in self.sensor_keys:
             off, width = plan.channels[key]
             ns[f"push_{key}"] = [buf[h, off:off + width] for h in range(L)]
+        for wi in range(W):
+            ns[f"wcols_{wi}"] = np.array([i for i, t in enumerate(terms) if t.window == wi], dtype=np.intp)
         self._ns = ns
         self.source = step_source(
             name=plan.name, n_envs=1, n_terms=T, n_windows=W, n_slots=k, history=L, dt=plan.dt,
@@ -178,51 +186,65 @@ class Kernel:
             has_gain_slots=bool(self._g_cols))
 
     def _build_batch(self) -> None:
+        """Rows, not terms: a block is one (leg, group).  Terms that need their threshold at run time
+        (clipped, windowed, named by a slot) get a row each; the other terms of a block that read the same
+        (channel, delay) share one row, their thresholds folded with the constants into the block's bias
+        row (a row of ones).  Each block's rows are scaled by the block's phase activity, then one matmul
+        per leg sums them onto its muscles."""
         plan, E = self.plan, self.n_envs
         ns, slot_of, k = self._common()
         legs = len(plan.legs)
         P = len(plan.muscles) // legs  # muscles per leg; muscles are leg-major
+        one = plan.channels["one"][0]
 
-        def category(t) -> int:  # 0 clipped, 1 needs its threshold at run time, 2 threshold folded
+        def category(t) -> int:  # 0 clipped, 1 threshold at run time, 2 shared row
             if t.clip:
                 return 0
             if t.window >= 0 or t.gain in slot_of or t.threshold in slot_of:
                 return 1
             return 2
 
-        order = sorted(range(len(plan.terms)),
-                       key=lambda i: (plan.terms[i].group, plan.terms[i].leg, category(plan.terms[i]), i))
-        # rows: each block's terms, then its bias row (reads the channel that is always 1)
-        one = plan.channels["one"][0]
-        reads: list[tuple[int, int]] = []
-        row_terms: list = []  # the term of each row, None for bias rows
+        # rows: (delay, channel, [terms], explicit); blocks: leg-major so each leg's rows are contiguous
+        rows: list[tuple[int, int, list, bool]] = []
         blocks: list[dict] = []
-        for i in order:
-            t = plan.terms[i]
-            if not blocks or (blocks[-1]["group"], blocks[-1]["leg"]) != (t.group, t.leg):
-                if blocks:
-                    reads.append((0, one))
-                    row_terms.append(None)
-                blocks.append({"group": t.group, "leg": t.leg, "start": len(reads), "terms": []})
-            blocks[-1]["terms"].append(t)
-            reads.append((t.delay_steps, t.channel))
-            row_terms.append(t)
-        if blocks:
-            reads.append((0, one))
-            row_terms.append(None)
-        R = len(reads)
-        W = len(plan.windows)
+        for li in range(legs):
+            for gi in range(len(plan.groups)):
+                terms = sorted((t for t in plan.terms if t.leg == li and t.group == gi),
+                               key=lambda t: (category(t), plan.terms.index(t)))
+                if not terms:
+                    continue
+                start = len(rows)
+                shared: dict[tuple[int, int], int] = {}
+                for t in terms:
+                    if category(t) < 2:
+                        rows.append((t.delay_steps, t.channel, [t], True))
+                    elif t.channel == one:
+                        continue  # constants go on the bias row
+                    elif (t.delay_steps, t.channel) in shared:
+                        rows[shared[(t.delay_steps, t.channel)]][2].append(t)
+                    else:
+                        shared[(t.delay_steps, t.channel)] = len(rows)
+                        rows.append((t.delay_steps, t.channel, [t], False))
+                bias = len(rows)
+                rows.append((0, one, [t for t in terms if category(t) == 2 and t.channel == one], False))
+                blocks.append({"leg": li, "group": gi, "start": start, "stop": bias + 1,
+                               "n_explicit": sum(category(t) < 2 for t in terms),
+                               "n_clip": sum(category(t) == 0 for t in terms)})
+        R, W = len(rows), len(plan.windows)
+        self._rows = rows
+        self._bias_rows = {b["stop"] - 1 for b in blocks}
+        reads = [(d, c) for d, c, _terms, _e in rows]
         reads += [(w.delay_steps, w.pos_channel) for w in plan.windows]
         reads += [(w.delay_steps, w.vel_channel) for w in plan.windows]
-        self._row_terms = row_terms
-        self._thr_idx = np.array([t.threshold if t is not None else -1 for t in row_terms], dtype=np.intp)
         L, C, M = plan.history, plan.n_channels, len(plan.muscles)
         buf = np.zeros((L, C, E))  # env innermost: every gather and update is a row operation
         buf[:, one, :] = 1.0
         self._buf = buf
         gathered = np.zeros((len(reads), E))
-        self._thr_rows = np.zeros(R)
-        u_t = np.zeros((M, E))
+        explicit_rows = [r for r, row in enumerate(rows) if row[3]]
+        self._thr_rows = np.zeros(R)  # thresholds of explicit rows (0 elsewhere)
+        self._thr_idx = np.array([rows[r][2][0].threshold if rows[r][3] else -1 for r in range(R)], dtype=np.intp)
+        u_t = np.zeros((M, E))  # muscles × envs; step returns its transpose, a view
         state = self._state
 
         def fill_fresh(h: int) -> None:
@@ -233,48 +255,53 @@ class Kernel:
 
         active_by_code = np.zeros((len(blocks), N_PHASES * N_PHASES))
         active = np.zeros((len(blocks), E))
-        self._block_gains = []
         codes: list[BlockCode] = []
-        seen_legs: set[int] = set()
         for bi, b in enumerate(blocks):
             for pr in range(N_PHASES):
                 for pl in range(N_PHASES):
                     active_by_code[bi, pr * N_PHASES + pl] = float(
                         plan.group_phases[b["group"], pr if b["leg"] == 0 else pl])
-            a, n = b["start"], len(b["terms"])
-            n_explicit = sum(category(t) < 2 for t in b["terms"])
-            n_clip = sum(category(t) == 0 for t in b["terms"])
-            gains = np.zeros((P, n + 1))
-            self._block_gains.append((gains, b["leg"], b["terms"]))
-            leg = b["leg"]
-            codes.append(BlockCode(rows=(a, a + n), n_explicit=n_explicit, n_clip=n_clip,
-                                   first_of_leg=leg not in seen_legs))
-            seen_legs.add(leg)
-            ns.update({
-                f"gains_{bi}": gains, f"xa_{bi}": gathered[a:a + n + 1], f"xe_{bi}": gathered[a:a + n_explicit],
-                f"thr_{bi}": self._thr_rows[a:a + n_explicit, None], f"xc_{bi}": gathered[a:a + n_clip],
-                f"part_{bi}": np.zeros((P, E)), f"active_{bi}": active[bi], f"u_leg_{bi}": u_t[leg * P:(leg + 1) * P],
-            })
-        self._slot_rows_t = [r for r, t in enumerate(row_terms) if t is not None and t.threshold in slot_of]
-        self._slot_rows_g = [r for r, t in enumerate(row_terms) if t is not None and t.gain in slot_of]
+            a = b["start"]
+            codes.append(BlockCode(rows=(a, b["stop"]), n_explicit=b["n_explicit"], n_clip=b["n_clip"],
+                                   always_active=bool(plan.group_phases[b["group"]].all())))
+            ns.update({f"xa_{bi}": gathered[a:b["stop"]], f"xe_{bi}": gathered[a:a + b["n_explicit"]],
+                       f"thr_{bi}": self._thr_rows[a:a + b["n_explicit"], None],
+                       f"xc_{bi}": gathered[a:a + b["n_clip"]], f"active_{bi}": active[bi]})
+        # one gain matrix per leg over that leg's rows; u[:, leg] = rows.T @ gains.T
+        self._leg_gains = []
+        leg_code = []
+        for li in range(legs):
+            mine = [b for b in blocks if b["leg"] == li]
+            if not mine:
+                continue
+            lo, hi = mine[0]["start"], mine[-1]["stop"]
+            gains = np.zeros((P, hi - lo))  # (muscles, rows): matmul(gains, rows) → (muscles, n_envs)
+            self._leg_gains.append((gains, lo, hi, li))
+            ns[f"leg_rows_{li}"] = gathered[lo:hi]
+            ns[f"leg_gains_{li}"] = gains
+            ns[f"u_leg_{li}"] = u_t[li * P:(li + 1) * P]
+            leg_code.append(li)
+        slot_rows_t = [r for r in explicit_rows if rows[r][2][0].threshold in slot_of]
+        slot_rows_g = [r for r in explicit_rows if rows[r][2][0].gain in slot_of]
+        windowed = [r for r in explicit_rows if rows[r][2][0].window >= 0]
         ns.update({
             "fill_fresh": fill_fresh, "flat": buf.reshape(L * C, E), "index": self._index_tables(reads),
             "rows": [buf[h] for h in range(L)], "one": np.ones((1, E)), "gathered": gathered,
             "codes": np.zeros(E, dtype=np.intp), "block_active_by_code": active_by_code, "active": active,
-            "u_t": u_t, "u": np.zeros((E, M)), "res": np.zeros((k, E)), "thr_rows": self._thr_rows[:, None],
-            "t_rows": np.array(self._slot_rows_t, dtype=np.intp),
-            "t_slot": np.array([slot_of[row_terms[r].threshold] for r in self._slot_rows_t], dtype=np.intp),
-            "g_rows": np.array(self._slot_rows_g, dtype=np.intp),
-            "g_slot": np.array([slot_of[row_terms[r].gain] for r in self._slot_rows_g], dtype=np.intp),
+            "u_t": u_t, "u": u_t.T, "res": np.zeros((k, E)), "thr_rows": self._thr_rows[:, None],
+            "t_rows": np.array(slot_rows_t, dtype=np.intp),
+            "t_slot": np.array([slot_of[rows[r][2][0].threshold] for r in slot_rows_t], dtype=np.intp),
+            "g_rows": np.array(slot_rows_g, dtype=np.intp),
+            "g_slot": np.array([slot_of[rows[r][2][0].gain] for r in slot_rows_g], dtype=np.intp),
             "wq": gathered[R:R + W], "wv": gathered[R + W:R + 2 * W],
-            "wcols": np.array([r for r, t in enumerate(row_terms) if t is not None and t.window >= 0], dtype=np.intp),
-            "wmap": np.array([t.window for t in row_terms if t is not None and t.window >= 0], dtype=np.intp),
+            "wcols": np.array(windowed, dtype=np.intp),
+            "wmap": np.array([rows[r][2][0].window for r in windowed], dtype=np.intp),
         })
         self._ns = ns
         self.source = step_source(
             name=plan.name, n_envs=E, n_terms=len(plan.terms), n_windows=W, n_slots=k, history=L, dt=plan.dt,
-            sensor_keys=list(self.sensor_keys), blocks=codes, has_thr_slots=bool(self._slot_rows_t),
-            has_gain_slots=bool(self._slot_rows_g))
+            sensor_keys=list(self.sensor_keys), blocks=codes, legs=leg_code, n_rows=R,
+            has_thr_slots=bool(slot_rows_t), has_gain_slots=bool(slot_rows_g))
 
     # ---- parameters ---------------------------------------------------------------------------------
     @property
@@ -295,6 +322,8 @@ class Kernel:
         ext = self.plan.extended(self._params)
         self._wmin[:] = ext[self._wmin_idx].reshape(self._wmin.shape)
         self._wmax[:] = ext[self._wmax_idx].reshape(self._wmax.shape)
+        self._wmin_list[:] = [float(v) for v in ext[self._wmin_idx]]
+        self._wmax_list[:] = [float(v) for v in ext[self._wmax_idx]]
         if self.n_envs == 1:
             self._set_single(ext)
         else:
@@ -316,19 +345,23 @@ class Kernel:
             self._gain_slots[col, slot_of[self._terms[col].gain]] = 1.0
 
     def _set_batch(self, ext: np.ndarray) -> None:
-        rows = self._thr_idx >= 0
-        self._thr_rows[rows] = ext[self._thr_idx[rows]]
-        slots = {int(p) for p in self._slot_index}
-        for gains, leg, terms in self._block_gains:
+        explicit = self._thr_idx >= 0
+        self._thr_rows[explicit] = ext[self._thr_idx[explicit]]
+        for gains, lo, hi, li in self._leg_gains:
             per_leg = gains.shape[0]
             gains[:] = 0.0
-            for j, t in enumerate(terms):
-                g = ext[t.gain]
-                local = t.target - leg * per_leg
-                gains[local, j] = g
-                explicit = t.clip or t.window >= 0 or t.gain in slots or t.threshold in slots
-                if not explicit:
-                    gains[local, len(terms)] -= g * ext[t.threshold]  # folded threshold, on the bias row
+            for r in range(lo, hi):
+                _d, _c, terms, is_explicit = self._rows[r]
+                for t in terms:
+                    local = t.target - li * per_leg
+                    g = ext[t.gain]
+                    gains[local, r - lo] += g  # on the bias row: the constants
+                    if not is_explicit and t.kind != "const":
+                        # a shared row carries the raw sensor value: its threshold goes on the bias row
+                        gains[local, self._bias_row_of(r) - lo] -= g * ext[t.threshold]
+
+    def _bias_row_of(self, r: int) -> int:
+        return min(b for b in self._bias_rows if b >= r)
 
     def param_index(self, name: str) -> int:
         """Index in `params` of a parameter named canonically, readably or by its SCONE label."""
