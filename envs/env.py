@@ -112,7 +112,9 @@ class H0918WalkEnv(gym.Env):
             self.action_space = gym.spaces.Box(0.0, 1.0, shape=(18,), dtype=np.float64)
         else:
             self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(0,), dtype=np.float64)
-        self.action_dim = max(int(self.action_space.shape[0]), 1)
+        # d_a of the reward's muscle-count term: the action dimension; in reflex mode (no action) the
+        # number of muscles, as in the reference gym where d_a = N
+        self.action_dim = int(self.action_space.shape[0]) or 18
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)
         self.recorder = Recorder(self.residual_names) if record else None
         self.walker.recorder = self.recorder

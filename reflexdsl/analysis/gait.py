@@ -149,11 +149,32 @@ def _metrics(result: GaitAnalysis, traj: Trajectory, target_speed: float | None,
         "skip_first": skip_first,
         "skip_last": skip_last,
     }
+    metrics.update(_stance_knee_limit(traj, analysed))
     residual = {name.removeprefix("residual."): scores.rms(traj[name])
                 for name in traj.names if name.startswith("residual.")}
     if residual:
         metrics["residual_rms"] = residual
     return metrics
+
+
+def _stance_knee_limit(traj: Trajectory, analysed: list[cyc.GaitCycle]) -> dict[str, float]:
+    """How much the stance knee leans on its limit: the mean |limit torque| (N·m) over stance and the share of
+    stance time the knee is at or past its −5° soft limit. Needs the walker's limit_torque and knee columns."""
+    limit_deg = -5.0
+    torque, on_limit, total = [], 0, 0
+    for c in analysed:
+        suffix = "r" if c.side == "right" else "l"
+        t_col, q_col = f"limit_torque.knee_angle_{suffix}", f"knee_angle_{suffix}"
+        if t_col not in traj or q_col not in traj:
+            return {}
+        inside = (traj.time >= c.start_s) & (traj.time < c.toe_off_s)
+        torque.append(np.abs(traj[t_col][inside]))
+        on_limit += int(np.count_nonzero(np.degrees(traj[q_col][inside]) >= limit_deg))
+        total += int(np.count_nonzero(inside))
+    if not torque or total == 0:
+        return {}
+    return {"stance_knee_limit_torque_Nm": float(np.concatenate(torque).mean()),
+            "stance_knee_on_limit_percent": 100.0 * on_limit / total}
 
 
 def _percent_grid() -> np.ndarray:

@@ -130,7 +130,8 @@ def run(args) -> int:
     if args.video:
         from reflexdsl.envs.render import VideoWriter
 
-        video = VideoWriter(args.video, fps=int(round(1.0 / (env.walker.control_dt * env.frame_skip))))
+        # every other env step: 20 frames per second of simulated time (software EGL renders ~5 frames/s)
+        video = VideoWriter(args.video, fps=int(round(1.0 / (2 * env.walker.control_dt * env.frame_skip))))
     obs, info = env.reset(seed=args.seed)
     x0 = info["distance"]
     total_reward = 0.0
@@ -138,7 +139,7 @@ def run(args) -> int:
     steps = 0
     try:
         while not (terminated or truncated):
-            if video is not None:
+            if video is not None and steps % 2 == 0:
                 video.add(env.render())
             action = policy.act(obs) if policy is not None else np.zeros(env.action_space.shape)
             obs, reward, terminated, truncated, info = env.step(action)

@@ -2,7 +2,6 @@
 
 from hypothesis import given
 from hypothesis import strategies as st
-
 from reflexdsl.envs.gait_phase import GaitPhase, GaitStateMachine, GaitThresholds
 
 P = GaitPhase

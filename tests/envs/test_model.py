@@ -5,8 +5,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
-
-from reflexdsl.envs.model import MUSCLES, H0918, tendon_strain
+from reflexdsl.envs.model import H0918, MUSCLES, tendon_strain
 
 
 @pytest.fixture(scope="module")

@@ -106,5 +106,5 @@ def test_walk_writes_an_mp4(tmp_path):
         fps = reader.get_meta_data()["fps"]
     finally:
         reader.close()
-    assert n_frames == 10 and fps == pytest.approx(40)  # 0.25 s at one frame per 25 ms env step
+    assert n_frames == 5 and fps == pytest.approx(20)  # 0.25 s at one frame per two 25 ms env steps
     assert first.ndim == 3 and first.shape[2] == 3 and first.std() > 10
