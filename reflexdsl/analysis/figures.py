@@ -79,7 +79,7 @@ def profile_figure(analyses: list[GaitAnalysis]) -> Figure:
         Line2D([], [], color=MEAN_COLOR, linewidth=1.6, label="mean"),
         Patch(color=BAND_COLOR, alpha=0.6, label=f"reference ({analyses[0].reference.name})"),
     ]
-    fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize=8, frameon=False)
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(4, 2 * n), fontsize=8, frameon=False)
     return fig
 
 
