@@ -90,7 +90,7 @@ def step_source(*, name: str, n_envs: int, n_terms: int, n_windows: int, n_slots
             "    if type(residual) is not ndarray:",
             "        residual = asarray(residual, dtype=float)",
             "    if residual.shape != residual_shape:",
-            "        raise_residual_shape(residual)",
+            "        residual = fix_residual_shape(residual)",
             "    multiply(residual, residual_scale, out=res_2d)  # res_aug = [λ·a..., 1]",
         ]
         if has_thr_slots:
@@ -161,7 +161,7 @@ def _batch_source(sensor_keys: list[str], blocks: list[BlockCode], legs: list[in
         "if h == history:",
         "    h = 0",
         "state[0] = h",
-        f"concatenate(({', '.join(parts)}), axis=0, out=rows[h])",
+        f"concatenate(({', '.join(parts)},), axis=0, out=rows[h])",
         "if state[1]:  # envs reset since the last step: fill their history with this sample",
         "    fill_fresh(h)",
         "take(flat, index[h], axis=0, out=gathered, mode='clip')  # every row's delayed value, (rows, n_envs)",
@@ -172,7 +172,7 @@ def _batch_source(sensor_keys: list[str], blocks: list[BlockCode], legs: list[in
             "    if type(residual) is not ndarray:",
             "        residual = asarray(residual, dtype=float)",
             "    if residual.shape != residual_shape:",
-            "        raise_residual_shape(residual)",
+            "        residual = fix_residual_shape(residual)",
             "    multiply(residual.T, residual_scale, out=res)  # λ·a as (slots, n_envs)",
         ]
     for i, b in enumerate(blocks):
@@ -196,10 +196,13 @@ def _batch_source(sensor_keys: list[str], blocks: list[BlockCode], legs: list[in
     body += [
         "if phase.min() < 0 or phase.max() > 4:",
         "    raise ValueError('phase values must be 0..4 (EarlyStance..Landing)')",
-        "multiply(phase[:, 0], 5, out=codes)",
-        "add(codes, phase[:, 1], out=codes)",
-        "take(block_active_by_code, codes, axis=1, out=active, mode='clip')  # (blocks, n_envs): 0/1",
     ]
+    if any(not b.always_active for b in blocks):
+        body += [
+            "multiply(phase[:, 0], 5, out=codes)",
+            "add(codes, phase[:, 1], out=codes)",
+            "take(block_active_by_code, codes, axis=1, out=active, mode='clip')  # (blocks, n_envs): 0/1",
+        ]
     for i, b in enumerate(blocks):
         if b.always_active:
             body += [f"# block {i}: rows {b.rows[0]}:{b.rows[1]} are active in every phase"]

@@ -68,7 +68,10 @@ class Kernel:
         self._fresh = np.ones(self.n_envs, dtype=bool)
         self._state = [plan.history - 1, 1]  # [head, any env reset since the last step]
 
-        def raise_residual_shape(residual) -> None:
+        def fix_residual_shape(residual):
+            """One env also takes a flat (k,) action; anything else of the wrong shape is an error."""
+            if single and residual.shape == (k,):
+                return residual.reshape(1, k)
             raise ValueError(f"residual must have shape {residual_shape} (slots {', '.join(self.residual_names)}), "
                              f"not {np.shape(residual)}")
 
@@ -95,7 +98,7 @@ class Kernel:
             "b_out": np.zeros(bshape, dtype=bool), "b_dir": np.zeros(bshape, dtype=bool),
             "b_low": np.zeros(bshape, dtype=bool), "window_bounds": window_bounds,
             "w_slots": bool(wmin_slots or wmax_slots), "residual_shape": residual_shape,
-            "raise_residual_shape": raise_residual_shape, "residual_scale": self.residual_scale,
+            "fix_residual_shape": fix_residual_shape, "residual_scale": self.residual_scale,
         }
         return ns, slot_of, k
 
@@ -236,6 +239,8 @@ class Kernel:
         reads = [(d, c) for d, c, _terms, _e in rows]
         reads += [(w.delay_steps, w.pos_channel) for w in plan.windows]
         reads += [(w.delay_steps, w.vel_channel) for w in plan.windows]
+        if not reads:  # a topology without pathways: keep the arrays non-empty (numpy's take needs a row)
+            reads = [(0, one)]
         L, C, M = plan.history, plan.n_channels, len(plan.muscles)
         buf = np.zeros((L, C, E))  # env innermost: every gather and update is a row operation
         buf[:, one, :] = 1.0

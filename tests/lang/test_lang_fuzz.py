@@ -9,6 +9,7 @@ from lang_support import TOPOLOGIES, shipped_text
 import reflexdsl
 from reflexdsl.cli import main
 from reflexdsl.lang.fmt import format_text
+from reflexdsl.lang.interpreter import ReferenceInterpreter
 from reflexdsl.lang.scone import import_scone
 
 SOURCES = [shipped_text("h0918_rs2"), shipped_text("h0918_gh2010")]
@@ -28,13 +29,20 @@ def exercise(text: str) -> None:
         assert exc.diagnostics and all(d.code for d in exc.diagnostics)
         assert str(exc)
         return
-    kernel = reflexdsl.compile(topo)
-    n = len(kernel.muscles)
-    sensors = {"length": np.ones((1, n)), "velocity": np.zeros((1, n)), "force": np.zeros((1, n)),
-               "trunk_pitch": np.zeros(1), "trunk_pitch_rate": np.zeros(1),
-               "dof_pos": np.zeros((1, len(kernel.dofs))), "dof_vel": np.zeros((1, len(kernel.dofs)))}
-    u = kernel.step(sensors, np.zeros((1, 2), dtype=int))
-    assert u.shape == (1, n) and np.all(np.isfinite(u))
+    rng = np.random.default_rng(len(text))
+    for n_envs in (1, 2):  # both kernel layouts, against the oracle
+        kernel = reflexdsl.compile(topo, n_envs=n_envs)
+        oracle = ReferenceInterpreter(topo, n_envs=n_envs)
+        n, d = len(kernel.muscles), len(kernel.dofs)
+        for _ in range(3):
+            sensors = {"length": rng.uniform(0.5, 1.5, (n_envs, n)), "velocity": rng.normal(size=(n_envs, n)),
+                       "force": rng.uniform(0, 1, (n_envs, n)), "trunk_pitch": rng.normal(size=n_envs),
+                       "trunk_pitch_rate": rng.normal(size=n_envs), "dof_pos": rng.normal(size=(n_envs, d)),
+                       "dof_vel": rng.normal(size=(n_envs, d))}
+            phase = rng.integers(0, 5, (n_envs, 2))
+            u = kernel.step(sensors, phase)
+            assert u.shape == (n_envs, n) and np.all(np.isfinite(u))
+            np.testing.assert_allclose(u, oracle.step(sensors, phase), rtol=0, atol=1e-9)
     formatted = format_text(text)
     assert reflexdsl.loads(formatted).same_structure(topo)
 
