@@ -1,11 +1,13 @@
 """`reflexdsl bench train`: env steps per second during training, updates included, and where the time goes.
 
-Each configuration (number of envs x vectorization x torch threads) trains for --steps env steps in a
-scratch folder on the walker's reference update schedule (30 minibatches of 256 per 1000 steps, as
+Each configuration (number of envs x vectorization x update schedule x torch threads) trains for --steps env
+steps in a scratch folder on the walker's reference update schedule (30 minibatches of 256 per 1000 steps, as
 depRL) with updates starting after 1000 steps, no evaluation and one final checkpoint, and reports:
 overall steps/s, the share of wall time in simulation (vector env step), acting (policy forward),
-updates, and the rest (replay, logging, checkpoint). All rows come from one run, so their ratios are
-comparable; record them in docs/PERFORMANCE.md with the machine and date.
+updates, and the rest (replay, logging, checkpoint), and this process's CPU time per 1000 steps (for
+"sync" rows that is all the work, so it does not depend on what else the machine runs; "async" rows
+leave out the env workers). All rows come from one run, so their ratios are comparable; record them
+in docs/PERFORMANCE.md with the machine and date.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import tempfile
+import time
 from pathlib import Path
 
 DEFAULT_TOPOLOGY = "topologies/h0918_rs2.reflex"
@@ -32,6 +35,8 @@ def register_bench(subparsers) -> None:
     parser.add_argument("--envs", default="1,2,4", metavar="K,...", help="numbers of envs to compare")
     parser.add_argument("--vector", default="sync,async", metavar="KIND,...", help="sync and/or async")
     parser.add_argument("--threads", default="1", metavar="N,...", help="torch thread counts to compare")
+    parser.add_argument("--schedule", default="rounds,spread", metavar="KIND,...",
+                        help="update schedules to compare (spread is run with async envs only)")
     parser.set_defaults(func=run)
 
 
@@ -57,8 +62,11 @@ def run(args: argparse.Namespace) -> int:
     except ValueError:
         raise UserError("--envs and --threads take comma-separated whole numbers, e.g. 1,2,4") from None
     kinds = args.vector.split(",")
-    if any(kind not in ("sync", "async") for kind in kinds) or min(env_counts + thread_counts) < 1:
-        raise UserError("--vector takes sync and/or async; --envs and --threads must be positive")
+    schedules = args.schedule.split(",")
+    if (any(kind not in ("sync", "async") for kind in kinds) or any(s not in ("rounds", "spread") for s in schedules)
+            or min(env_counts + thread_counts) < 1):
+        raise UserError("--vector takes sync and/or async, --schedule rounds and/or spread; "
+                        "--envs and --threads must be positive")
     if args.steps < 2000:
         raise UserError("--steps must be at least 2000 (updates start after 1000 steps)")
 
@@ -67,24 +75,27 @@ def run(args: argparse.Namespace) -> int:
     hparams.mpo.replay_size = args.steps
     print(f"bench train: {spec.describe()}, {args.steps} steps per row, schedule "
           f"{hparams.mpo.batch_iterations}x{hparams.mpo.batch_size} per {hparams.mpo.steps_between_batches} steps")
-    header = f"{'envs':>4} {'vector':>6} {'thr':>3} {'steps/s':>8} {'sim%':>5} {'act%':>5} {'upd%':>5} {'rest%':>5} " \
-             f"{'sim steps/s':>11} {'ms/minibatch':>12}"
+    header = f"{'envs':>4} {'vector':>6} {'sched':>6} {'thr':>3} {'steps/s':>8} {'sim%':>5} {'act%':>5} {'upd%':>5} {'rest%':>5} " \
+             f"{'sim steps/s':>11} {'ms/minibatch':>12} {'cpu s/1k steps':>14} {'sim cpu':>7} {'upd cpu':>7}"
     print(header)
-    for n_envs, kind, threads in itertools.product(env_counts, kinds, thread_counts):
-        if kind == "async" and n_envs < 2:
+    for n_envs, kind, schedule, threads in itertools.product(env_counts, kinds, schedules, thread_counts):
+        if (kind == "async" and n_envs < 2) or (schedule == "spread" and kind == "sync"):
             continue
         torch.set_num_threads(threads)
         with tempfile.TemporaryDirectory(prefix="reflexdsl-bench-") as scratch:
-            options = RunOptions(steps=args.steps, n_envs=n_envs, vectorization=kind, eval_every=0,
+            options = RunOptions(steps=args.steps, n_envs=n_envs, vectorization=kind, schedule=schedule, eval_every=0,
                                  checkpoint_every=10**12, log_every=0, progress=False, tensorboard=False)
             trainer = Trainer(Path(scratch), spec, hparams, options)
+            cpu_start = time.process_time()
             summary = trainer.train()
+            cpu = time.process_time() - cpu_start
         timers = summary["session"]["timers_s"]
         total = timers["total"]
         shares = {name: 100 * timers[name] / total for name in ("sim", "act", "update")}
         rest = 100 - sum(shares.values())
         per_batch = 1e3 * timers["update"] / max(summary["updates"], 1)
-        print(f"{n_envs:>4} {kind:>6} {threads:>3} {summary['session']['steps_per_s']:>8.0f} {shares['sim']:>5.1f} "
+        print(f"{n_envs:>4} {kind:>6} {schedule:>6} {threads:>3} {summary['session']['steps_per_s']:>8.0f} {shares['sim']:>5.1f} "
               f"{shares['act']:>5.1f} {shares['update']:>5.1f} {rest:>5.1f} {summary['steps'] / timers['sim']:>11.0f} "
-              f"{per_batch:>12.2f}")
+              f"{per_batch:>12.2f} {1000 * cpu / summary['steps']:>14.3f} "
+              f"{1000 * timers['sim_cpu'] / summary['steps']:>7.3f} {1000 * timers['update_cpu'] / summary['steps']:>7.3f}")
     return 0

@@ -50,6 +50,9 @@ class MPOConfig:
     init_log_alpha_mean: float = 1.0
     init_log_alpha_std: float = 10.0
     min_log_dual: float = -18.0
+    # bf16 autocast for the two no-grad target-network passes over N sampled actions (most of an update's
+    # cost). Off by default: bf16 rounds Q values (measured on Pendulum: ~12% of their per-state spread)
+    bf16_target_values: bool = False
 
     def __post_init__(self) -> None:
         self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)

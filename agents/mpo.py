@@ -14,6 +14,7 @@ The loss pieces are module-level functions so the tests can check each against i
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 
@@ -131,7 +132,8 @@ class MPO:
             next_norm = self.normalizer(next_obs)
             mean, std = self.target_actor(next_norm if config.normalize_actor else next_obs)
             next_actions = self._sample(mean, std, config.critic_target_samples)
-            next_values = self.target_critic(next_norm, next_actions).mean(dim=0)
+            with self._target_precision():
+                next_values = self.target_critic(next_norm, next_actions).float().mean(dim=0)
             targets = rewards + discounts * next_values
         values = self.critic(self.normalizer(obs), actions)
         loss = nn.functional.mse_loss(values, targets)
@@ -149,7 +151,8 @@ class MPO:
             actor_in = obs_norm if config.normalize_actor else obs
             target_mean, target_std = self.target_actor(actor_in)
             actions = self._sample(target_mean, target_std, config.action_samples)  # (N, B, A)
-            values = self.target_critic(obs_norm, actions)  # (N, B)
+            with self._target_precision():
+                values = self.target_critic(obs_norm, actions).float()  # (N, B)
 
         temperature = positive(self.log_temperature)
         weights, temperature_loss = e_step(values, temperature, config.epsilon)
@@ -181,6 +184,11 @@ class MPO:
                 "actor/kl_mean": kl_mean.mean().item(), "actor/kl_std": kl_std.mean().item(),
                 "actor/std": std.mean().item(), "dual/temperature": temperature.item(),
                 "dual/alpha_mean": alpha_mean.mean().item(), "dual/alpha_std": alpha_std.mean().item()}
+
+    def _target_precision(self):
+        if self.config.bf16_target_values:
+            return torch.autocast("cpu", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
 
     @torch.no_grad()
     def update_targets(self) -> None:

@@ -1,9 +1,15 @@
 """The training loop: K vectorized envs, one batched policy, MPO updates on the reference schedule,
 DEP mixing in "dep" mode, periodic deterministic evaluation, logs and checkpoints.
 
-Step counting follows the reference: `steps` is transitions summed over all envs. Every
-`steps_between_batches` steps (once `steps_before_batches` are collected) the normalizer commits its
-statistics and MPO runs `batch_iterations` minibatch updates. A checkpoint holds everything needed to
+Step counting follows the reference: `steps` is transitions summed over all envs. Two schedules run
+the same number of minibatch updates, `batch_iterations` per `steps_between_batches` steps once
+`steps_before_batches` are collected, and commit the normalizer's statistics before each group of
+`batch_iterations`:
+- "rounds" (the reference): all of them at once, every `steps_between_batches` steps;
+- "spread": one at a time, as soon as the step count has earned it, run while the async env workers
+  compute the next step, so learning and simulation use both cores at once. Which minibatch runs
+  after which step depends only on step counts, so a seed still gives one trajectory.
+A checkpoint holds everything needed to
 continue from the same step: networks, targets, optimizers, duals, normalizer, counters, RNG states,
 DEP state and (optionally) the replay buffer. The envs themselves are not saved: a resumed run starts
 fresh episodes.
@@ -55,6 +61,7 @@ class RunOptions:
     n_envs: int = 1
     seed: int = 0
     vectorization: str = "sync"
+    schedule: str = "rounds"  # or "spread" (see above); "spread" overlaps only with async envs
     eval_every: int = 10_000
     eval_episodes: int = 3
     checkpoint_every: int = 50_000
@@ -74,6 +81,7 @@ class Counters:
     episodes: int = 0
     updates: int = 0  # minibatch updates
     last_update_step: int = 0
+    update_credit: float = 0.0  # "spread": minibatches earned but not yet run
     updates_from_step: int = 0  # no updates before this step (fresh: steps_before_batches)
     next_eval_step: int = 0
     next_checkpoint_step: int = 0
@@ -81,11 +89,15 @@ class Counters:
 
 @dataclass
 class Timers:
-    """Wall seconds spent in each part of the loop (for logs and `reflexdsl bench train`)."""
+    """Wall seconds spent in each part of the loop (for logs and `reflexdsl bench train`), and this
+    process's CPU seconds for simulation and updates (all of the simulation with sync envs; with async
+    envs only the hand-over to the workers), which do not depend on what else the machine runs."""
 
     sim: float = 0.0
     act: float = 0.0
     update: float = 0.0
+    sim_cpu: float = 0.0
+    update_cpu: float = 0.0
     eval: float = 0.0
     checkpoint: float = 0.0
     total: float = 0.0
@@ -111,6 +123,9 @@ class Trainer:
         except ValueError:
             self.envs.close()
             raise
+        if spec.mode == "dep" and self.act_dim != LENGTHS_BLOCK.stop - LENGTHS_BLOCK.start:
+            self.envs.close()
+            raise ValueError(f"DEP needs one fiber-length sensor per muscle, the env has {self.act_dim} actions")
         space = self.envs.single_action_space
         self.action_map = ActionMap(spec.action_map, space.low, space.high)
         mpo = hparams.mpo
@@ -128,7 +143,9 @@ class Trainer:
         self.eval_env = None
         self.last_eval: dict[str, float] = {}
         self.recent = collections.deque(maxlen=RECENT_EPISODES)  # (return, length) of finished episodes
-        self.update_stats: dict[str, float] = {}
+        self.update_stats: dict[str, float] = {}  # means over the last complete group of minibatches
+        self._update_totals: dict[str, float] = collections.defaultdict(float)
+        self._last_update_cpu = 0.0
         self.dep_steps = 0  # vector steps in which DEP acted since the last log row
         self.logged_at = (0, time.perf_counter())
         self.resumed = False
@@ -203,7 +220,8 @@ class Trainer:
                 self.evaluate(logger, bar)
             while counters.steps < options.steps:
                 obs, episode_return, episode_length = self._step(obs, episode_return, episode_length, bar)
-                self._maybe_update()
+                if options.schedule == "rounds":
+                    self._maybe_update_round()
                 if options.eval_every > 0 and counters.steps >= counters.next_eval_step:
                     self.evaluate(logger, bar)
                 if options.log_every > 0 and counters.steps - self.logged_at[0] >= options.log_every:
@@ -237,8 +255,22 @@ class Trainer:
         self.agent.normalizer.record(obs)
         actions = self._actions(obs)
         t1 = time.perf_counter()
-        next_obs, rewards, terminated, truncated, info = self.envs.step(self.action_map(actions))
+        c1 = time.process_time()
+        if self.options.schedule == "spread" and self.options.vectorization == "async":
+            self.envs.step_async(self.action_map(actions))
+            update_s = self._spread_updates(len(obs))
+            next_obs, rewards, terminated, truncated, info = self.envs.step_wait()
+        elif self.options.schedule == "spread":
+            self._spread_updates(len(obs))  # nothing to overlap with: the envs step in this process
+            update_s = 0.0
+            t1 = time.perf_counter()
+            c1 = time.process_time()
+            next_obs, rewards, terminated, truncated, info = self.envs.step(self.action_map(actions))
+        else:
+            update_s = 0.0
+            next_obs, rewards, terminated, truncated, info = self.envs.step(self.action_map(actions))
         t2 = time.perf_counter()
+        c2 = time.process_time()
         ended = terminated | truncated
         true_next = next_obs
         if "_final_obs" in info and np.any(info["_final_obs"]):
@@ -259,7 +291,8 @@ class Trainer:
         counters.steps += len(obs)
         bar.update(len(obs))
         self.timers.act += t1 - t0
-        self.timers.sim += t2 - t1
+        self.timers.sim += t2 - t1 - update_s  # with "spread", simulation time not hidden behind updates
+        self.timers.sim_cpu += c2 - c1 - (self._last_update_cpu if update_s else 0.0)
         return next_obs, episode_return, episode_length
 
     def _actions(self, obs: np.ndarray) -> np.ndarray:
@@ -274,21 +307,45 @@ class Trainer:
             return dep_actions
         return self.agent.act(obs)
 
-    def _maybe_update(self) -> None:
+    def _learning(self) -> bool:
+        return (self.counters.steps >= self.counters.updates_from_step
+                and len(self.replay) >= self.hparams.mpo.batch_size)
+
+    def _maybe_update_round(self) -> None:
         counters, mpo = self.counters, self.hparams.mpo
-        if (counters.steps < counters.updates_from_step or len(self.replay) < mpo.batch_size
-                or counters.steps - counters.last_update_step < mpo.steps_between_batches):
+        if not self._learning() or counters.steps - counters.last_update_step < mpo.steps_between_batches:
             return
-        start = time.perf_counter()
-        self.agent.normalizer.commit()
-        totals: dict[str, float] = collections.defaultdict(float)
-        for _ in range(mpo.batch_iterations):
-            for key, value in self.agent.update(self.replay.sample(mpo.batch_size, self.rng)).items():
-                totals[key] += value
-        self.update_stats = {key: value / mpo.batch_iterations for key, value in totals.items()}
-        counters.updates += mpo.batch_iterations
+        self._minibatches(mpo.batch_iterations)
         counters.last_update_step = counters.steps
-        self.timers.update += time.perf_counter() - start
+
+    def _spread_updates(self, new_steps: int) -> float:
+        """Run the minibatches earned by the steps so far (before this vector step's transitions)."""
+        counters, mpo = self.counters, self.hparams.mpo
+        if not self._learning():
+            return 0.0
+        counters.update_credit += new_steps * mpo.batch_iterations / mpo.steps_between_batches
+        due = int(counters.update_credit)
+        counters.update_credit -= due
+        return self._minibatches(due) if due else 0.0
+
+    def _minibatches(self, count: int) -> float:
+        mpo = self.hparams.mpo
+        start = time.perf_counter()
+        start_cpu = time.process_time()
+        for _ in range(count):
+            if self.counters.updates % mpo.batch_iterations == 0:  # a new group: refresh normalization
+                self.agent.normalizer.commit()
+                self._update_totals = collections.defaultdict(float)
+            for key, value in self.agent.update(self.replay.sample(mpo.batch_size, self.rng)).items():
+                self._update_totals[key] += value
+            self.counters.updates += 1
+            if self.counters.updates % mpo.batch_iterations == 0:
+                self.update_stats = {key: value / mpo.batch_iterations for key, value in self._update_totals.items()}
+        elapsed = time.perf_counter() - start
+        self._last_update_cpu = time.process_time() - start_cpu
+        self.timers.update += elapsed
+        self.timers.update_cpu += self._last_update_cpu
+        return elapsed
 
     def evaluate(self, logger: RunLogger, bar) -> dict[str, float]:
         start = time.perf_counter()

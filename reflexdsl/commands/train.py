@@ -12,6 +12,7 @@ summary.json. `reflexdsl walk --policy RUN_DIR` runs the newest checkpoint's det
 from __future__ import annotations
 
 import argparse
+import json
 import math
 from pathlib import Path
 
@@ -38,12 +39,18 @@ def register(subparsers) -> None:
     parser.add_argument("--topology", metavar="T", help=f"walker topology (default {DEFAULT_TOPOLOGY})")
     parser.add_argument("--params", metavar="P", help="walker parameter file (default: the env's)")
     parser.add_argument("--speed", type=float, metavar="V", help="walker target speed in m/s (default 1.2)")
+    parser.add_argument("--env-kwarg", action="append", default=[], metavar="NAME=VALUE", dest="env_kwargs",
+                        help="extra keyword for the env constructor, VALUE in JSON (e.g. position_noise=0.05, "
+                             "random_swap=true); repeatable")
     parser.add_argument("--steps", type=_count, required=True, metavar="N",
                         help="total env steps (transitions over all envs), e.g. 2e6")
-    parser.add_argument("--envs", type=_positive, metavar="K", help="parallel envs, one batched policy (default 1)")
+    parser.add_argument("--envs", type=_positive, metavar="K", help="parallel envs, one batched policy (default 4 for the walker, 1 for --env-id)")
     parser.add_argument("--vector", choices=("auto", "sync", "async"),
                         help="how the K envs step: in this process (sync) or in worker processes (async); "
                              "auto = async for the walker with K >= 2 (default auto)")
+    parser.add_argument("--schedule", choices=("rounds", "spread"),
+                        help="MPO updates in rounds of batch_iterations every steps_between_batches steps (the "
+                             "reference; default), or spread one at a time while async envs step (same count)")
     parser.add_argument("--seed", type=int, metavar="S", help="seed for networks, sampling and envs (default 0)")
     parser.add_argument("--eval-every", type=_count0, metavar="N", help="steps between evaluations (0: never)")
     parser.add_argument("--eval-episodes", type=_positive, metavar="N", help="episodes per evaluation (default 3)")
@@ -55,7 +62,7 @@ def register(subparsers) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.NAME=VALUE", dest="overrides",
                         help="override a hyperparameter, e.g. --set mpo.batch_size=100 (repeatable; "
                              "see agents/config.py)")
-    parser.add_argument("--threads", type=_positive, metavar="N", help="torch threads for the updates (default 2 on a multi-core machine; see agents/threads.py)")
+    parser.add_argument("--threads", type=_positive, metavar="N", help="torch threads for the updates (default 1; 2 pays only on an idle machine)")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                         help="show the progress bar (default: only on a terminal)")
     parser.add_argument("--tensorboard", action=argparse.BooleanOptionalAction, default=None,
@@ -95,10 +102,12 @@ def _fresh(args, out: Path):
     hparams = HyperParameters.for_mode(spec.mode)
     _apply_overrides(hparams, args.overrides)
     walker = spec.mode != "gym"
-    n_envs = args.envs or 1
+    n_envs = args.envs or (4 if walker else 1)  # 4 walker envs in worker processes: docs/PERFORMANCE.md
+    vectorization = _vectorization(args.vector or "auto", walker, n_envs)
+    schedule = args.schedule or "rounds"  # spread measured no faster on the shared machine (PERFORMANCE.md)
     options = RunOptions(
         steps=args.steps, n_envs=n_envs, seed=0 if args.seed is None else args.seed,
-        vectorization=_vectorization(args.vector or "auto", walker, n_envs),
+        vectorization=vectorization, schedule=schedule,
         eval_every=_default(args.eval_every, 50_000 if walker else 5_000),
         eval_episodes=_default(args.eval_episodes, 3),
         checkpoint_every=_default(args.checkpoint_every, 25_000),
@@ -149,6 +158,9 @@ def _resume(args, out: Path):
 
 
 def _check_unchanged(args, spec, saved: dict) -> None:
+    if args.env_kwargs:
+        raise UserError("--resume keeps the run's env; --env-kwarg is not allowed",
+                        hint="start a new --out to change the env")
     given = {"--mode": (args.mode, spec.mode if spec.mode != "gym" else None),
              "--env-id": (args.env_id, spec.env_id), "--topology": (args.topology, spec.topology),
              "--params": (args.params, spec.params), "--speed": (args.speed, spec.speed),
@@ -157,9 +169,11 @@ def _check_unchanged(args, spec, saved: dict) -> None:
         if value is not None and value != kept:
             raise UserError(f"--resume continues the run as it was started, with {flag} {kept}, not {value}",
                             hint=f"drop {flag}, or start a new --out")
-    if args.vector is not None and args.vector != "auto" and args.vector != saved["vectorization"]:
-        raise UserError(f"--resume continues the run with --vector {saved['vectorization']}",
-                        hint="drop --vector, or start a new --out")
+    for flag, name in (("--vector", "vectorization"), ("--schedule", "schedule")):
+        value = getattr(args, name if name != "vectorization" else "vector")
+        if value is not None and value != "auto" and value != saved[name]:  # (--vector auto: keep the saved)
+            raise UserError(f"--resume continues the run with {flag} {saved[name]}",
+                            hint=f"drop {flag}, or start a new --out")
     if args.overrides:
         raise UserError("--resume keeps the run's hyperparameters; --set is not allowed",
                         hint="start a new --out to change hyperparameters")
@@ -173,7 +187,7 @@ def _env_spec(args):
             if value is not None:
                 raise UserError(f"{flag} is a walker option; it does not apply to --env-id {args.env_id}")
         _check_gym_id(args.env_id)
-        return EnvSpec(mode="gym", env_id=args.env_id)
+        return EnvSpec(mode="gym", env_id=args.env_id, env_kwargs=_env_kwargs(args.env_kwargs))
     if args.mode is None:
         raise UserError("choose what to train: --mode residual|direct|dep (the walker) or --env-id ID "
                         "(a Gymnasium env)")
@@ -186,7 +200,21 @@ def _env_spec(args):
     speed = 1.2 if args.speed is None else args.speed
     if not speed > 0:
         raise UserError(f"--speed must be a positive speed in m/s, got {speed}")
-    return EnvSpec(mode=args.mode, topology=topology, params=args.params, speed=speed)
+    return EnvSpec(mode=args.mode, topology=topology, params=args.params, speed=speed,
+                   env_kwargs=_env_kwargs(args.env_kwargs))
+
+
+def _env_kwargs(items: list[str]) -> dict:
+    kwargs = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip().isidentifier():
+            raise UserError(f"--env-kwarg {item}: expected NAME=VALUE, e.g. position_noise=0.05")
+        try:
+            kwargs[name.strip()] = json.loads(text)
+        except json.JSONDecodeError:
+            kwargs[name.strip()] = text  # a bare string
+    return kwargs
 
 
 def _check_gym_id(env_id: str) -> None:
@@ -199,21 +227,31 @@ def _check_gym_id(env_id: str) -> None:
 
 
 def _make_trainer(out: Path, spec, hparams, options):
+    """Build (and reset once, in this process) one env first, so that a bad env option is reported as a
+    message before any worker process starts or any file is written."""
     import gymnasium as gym
 
+    from reflexdsl.agents.environments import make_env
     from reflexdsl.agents.trainer import Trainer
 
     try:
+        try:
+            probe = make_env(spec)
+        except RuntimeError as exc:
+            if "reflexdsl.envs.make" in str(exc):
+                raise UserError(f"--mode {spec.mode}: the walker env is not available in this checkout "
+                                "(reflexdsl.envs.make is missing)", exit_code=1) from None
+            raise
+        try:
+            probe.reset(seed=options.seed)
+        finally:
+            probe.close()
         return Trainer(out, spec, hparams, options)
-    except ValueError as exc:  # spaces MPO cannot handle
-        raise UserError(f"{spec.describe()}: {exc}") from None
+    except (ValueError, TypeError) as exc:  # spaces MPO cannot handle, or a bad --env-kwarg
+        hint = "check the --env-kwarg values" if spec.env_kwargs else None
+        raise UserError(f"{spec.describe()}: {exc}", hint=hint) from None
     except gym.error.DependencyNotInstalled as exc:
         raise UserError(f"{spec.describe()}: {exc}", exit_code=1) from None
-    except RuntimeError as exc:
-        if "reflexdsl.envs.make" in str(exc):
-            raise UserError(f"--mode {spec.mode}: the walker env is not available in this checkout "
-                            "(reflexdsl.envs.make is missing)", exit_code=1) from None
-        raise
 
 
 def _apply_overrides(hparams, overrides: list[str]) -> None:

@@ -63,10 +63,23 @@ def fails(capsys, argv, code, *messages):
     (["--env-id", "Pendulum-v1", "--steps", "10", "--set", "mpo.batch_size=big"], 2, ["expected a value like 100"]),
     (["--env-id", "Pendulum-v1", "--steps", "10", "--set", "mpo.batch_size=0"], 2, ["mpo.batch_size must be positive"]),
     (["--env-id", "Pendulum-v1", "--steps", "10", "--envs", "0"], 2, ["--envs", "must be a positive whole number"]),
+    (["--env-id", "Pendulum-v1", "--steps", "10", "--env-kwarg", "gravity=9"], 2,
+     ["unexpected keyword argument 'gravity'", "hint: check the --env-kwarg values"]),
+    (["--env-id", "Pendulum-v1", "--steps", "10", "--env-kwarg", "g"], 2, ["expected NAME=VALUE"]),
+    (["--mode", "residual", "--topology", TOPOLOGY, "--env-kwarg", "position_noise=\"x\"", "--steps", "10"], 2,
+     ["walker residual", "hint: check the --env-kwarg values"]),
 ])
 def test_bad_options(tmp_path, capsys, argv, code, messages):
     fails(capsys, ["train", *argv, "--out", str(tmp_path / "run")], code, *messages)
     assert not (tmp_path / "run").exists()  # nothing written for a refused command
+
+
+def test_env_kwargs_reach_the_env_and_the_policy(tmp_path):
+    out = tmp_path / "run"
+    assert main(["train", *QUICK, "--env-kwarg", "g=9.0", "--steps", "200", "--eval-every", "0", "--out", str(out)]) == 0
+    from reflexdsl.agents import load_policy
+
+    assert load_policy(out).config["env_kwargs"] == {"g": 9.0}
 
 
 def test_speed_message(tmp_path, capsys):
@@ -174,6 +187,25 @@ def test_interrupted_run_saves_a_checkpoint_and_resumes(tmp_path):
     assert done.returncode == 0, done.stderr
     assert f"(step {step})" in done.stdout
     assert max(s for s, _ in list_checkpoints(run)) == step + 100
+
+
+def test_spread_schedule_is_reproducible_and_runs_as_many_updates(tmp_path):
+    """Updates spread between async env steps: the same seed gives bitwise the same run, and the
+    number of minibatches matches the reference rounds' but for the first round, which "rounds" runs
+    at once when learning starts and "spread" earns over the next steps_between_batches steps."""
+    def train(name, *extra):
+        out = tmp_path / name
+        assert main(["train", *QUICK, "--steps", "400", "--envs", "2", "--eval-every", "0", *extra,
+                     "--out", str(out)]) == 0
+        return load_checkpoint(list_checkpoints(out)[-1][1])
+
+    first = train("a", "--vector", "async", "--schedule", "spread")
+    second = train("b", "--vector", "async", "--schedule", "spread")
+    rounds = train("c", "--vector", "sync", "--schedule", "rounds")
+    assert first["options"]["schedule"] == "spread" and rounds["options"]["schedule"] == "rounds"
+    for key, value in first["agent"]["actor"].items():
+        assert torch.equal(second["agent"]["actor"][key], value)
+    assert 0 <= rounds["counters"]["updates"] - first["counters"]["updates"] <= 2 + 1  # batch_iterations = 2
 
 
 LEARN = ["--env-id", "Pendulum-v1", "--steps", "4000", "--seed", "0", "--eval-every", "4000", "--eval-episodes", "3",

@@ -1,0 +1,32 @@
+"""`reflexdsl bench train` reports one row per configuration; bad options are refused. No timed asserts."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from reflexdsl.cli import main
+
+
+def test_bench_train_reports_every_configuration(capsys):
+    assert main(["bench", "train", "--env-id", "Pendulum-v1", "--steps", "2000", "--envs", "1,2",
+                 "--vector", "sync,async", "--schedule", "rounds,spread"]) == 0
+    out = capsys.readouterr().out
+    rows = re.findall(r"^\s+(\d+)\s+(sync|async)\s+(rounds|spread)\s+1\s+(\d+)\s+([\d.]+)\s+([\d.]+)\s+([\d.]+)",
+                      out, flags=re.M)
+    # async needs 2+ envs and spread needs async: 1 sync rounds, 2 sync rounds, 2 async rounds, 2 async spread
+    assert [r[:3] for r in rows] == [("1", "sync", "rounds"), ("2", "sync", "rounds"), ("2", "async", "rounds"),
+                                    ("2", "async", "spread")]
+    for _, _, _, steps_per_s, sim, act, update in rows:
+        assert int(steps_per_s) > 0 and 0 < float(sim) + float(act) + float(update) <= 100.5
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--envs", "one"], "comma-separated whole numbers"),
+    (["--vector", "threads"], "--vector takes sync and/or async"),
+    (["--steps", "100"], "--steps must be at least 2000"),
+])
+def test_bench_train_bad_options(capsys, argv, message):
+    assert main(["bench", "train", *argv]) == 2
+    assert message in capsys.readouterr().err
