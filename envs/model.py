@@ -50,6 +50,12 @@ class MuscleFigures:
     pennation_angle: np.ndarray
 
 
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
 def load_figures() -> dict:
     return json.loads(FIGURES_JSON.read_text())
 
@@ -75,6 +81,9 @@ class H0918:
         self.qvel_index = np.array([m.jnt_dofadr[m.joint(c).id] for c in COORDINATES])
         self.leg_qpos = self.qpos_index[3:]
         self.leg_qvel = self.qvel_index[3:]
+        # the leg coordinates are contiguous in qpos/qvel: slices read them without a fancy-index copy
+        self.leg_qpos_slice = _as_slice(self.leg_qpos)
+        self.leg_qvel_slice = _as_slice(self.leg_qvel)
         self.tilt_q, self.tx_q, self.ty_q = (int(i) for i in self.qpos_index[:3])
         self.tilt_v, self.tx_v, self.ty_v = (int(i) for i in self.qvel_index[:3])
         # soft limit actuators: for each leg DOF one lower and one upper one-sided spring

@@ -122,6 +122,10 @@ class Walker:
             "trunk_pitch": np.zeros(1), "trunk_pitch_rate": np.zeros(1),
             "dof_pos": np.zeros((1, 6)), "dof_vel": np.zeros((1, 6)),
         }
+        s = self.sensors
+        self._length, self._velocity, self._force = s["length"][0], s["velocity"][0], s["force"][0]
+        self._pitch, self._pitch_rate = s["trunk_pitch"], s["trunk_pitch_rate"]
+        self._dof_pos, self._dof_vel = s["dof_pos"][0], s["dof_vel"][0]
         self.phase = np.zeros((1, 2), dtype=np.int64)
         self.excitation = np.zeros(18)
         self.prev_excitation = np.zeros(18)
@@ -180,12 +184,12 @@ class Walker:
 
     # ------------------------------------------------------------------ loop
     def _read_sensors(self) -> None:
-        h, d, s = self.h, self.data, self.sensors
-        h.muscle_sensors(d, s["length"][0], s["velocity"][0], s["force"][0])
-        s["trunk_pitch"][0] = d.qpos[h.tilt_q]
-        s["trunk_pitch_rate"][0] = d.qvel[h.tilt_v]
-        s["dof_pos"][0] = d.qpos[h.leg_qpos]
-        s["dof_vel"][0] = d.qvel[h.leg_qvel]
+        h, d = self.h, self.data
+        h.muscle_sensors(d, self._length, self._velocity, self._force)
+        self._pitch[0] = d.qpos[h.tilt_q]
+        self._pitch_rate[0] = d.qvel[h.tilt_v]
+        self._dof_pos[:] = d.qpos[h.leg_qpos_slice]
+        self._dof_vel[:] = d.qvel[h.leg_qvel_slice]
         h.foot_forces(d, self.foot_force)
 
     def _update_phase(self) -> None:
