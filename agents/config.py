@@ -17,6 +17,8 @@ class MPOConfig:
     hidden_sizes: tuple[int, ...] = (256, 256)
     min_std: float = 1e-4
     max_std: float = 1.0
+    init_mean_scale: float = 1.0  # scale of the actor's mean head at init (residual mode: 0.01, start at a = 0)
+    init_std: float | None = None  # initial action std (None: whatever softplus of the random head gives)
     # observation normalizer: running mean/std, std floored; applied to actor AND critic inputs
     # (the reference normalizes only the critic, by accident of a positional argument; see docs/TRAINING.md)
     normalize_actor: bool = True
@@ -89,6 +91,8 @@ class HyperParameters:
         if mode == "gym":
             hparams.mpo = dataclasses.replace(hparams.mpo, batch_size=100, batch_iterations=50,
                                               steps_between_batches=50, steps_before_batches=10_000, n_step=5)
+        if mode == "residual":  # start at the nominal reflex controller (a ≈ 0) and explore around it
+            hparams.mpo = dataclasses.replace(hparams.mpo, init_mean_scale=0.01, init_std=0.3)
         return hparams
 
     def validate(self) -> None:

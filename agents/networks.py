@@ -21,13 +21,21 @@ def mlp(sizes: list[int]) -> nn.Sequential:
 
 
 class GaussianActor(nn.Module):
-    def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: tuple[int, ...], min_std: float, max_std: float):
+    def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: tuple[int, ...], min_std: float, max_std: float,
+                 init_mean_scale: float = 1.0, init_std: float | None = None):
         super().__init__()
         self.torso = mlp([obs_dim, *hidden_sizes])
         self.mean_head = nn.Linear(hidden_sizes[-1], act_dim)
         self.std_head = nn.Linear(hidden_sizes[-1], act_dim)
         self.min_std = min_std
         self.max_std = max_std
+        with torch.no_grad():
+            # a residual policy should start at the nominal controller (mean ≈ 0): shrink the mean head
+            self.mean_head.weight.mul_(init_mean_scale)
+            self.mean_head.bias.mul_(init_mean_scale)
+            if init_std is not None:  # softplus(bias) = init_std, with small weights around it
+                self.std_head.weight.mul_(0.01)
+                self.std_head.bias.fill_(float(torch.log(torch.expm1(torch.tensor(init_std)))))
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and std of the action distribution, each of shape (batch, act_dim)."""

@@ -84,7 +84,8 @@ def load_policy(path: str | Path) -> Policy:
         spec = EnvSpec.from_dict(payload["env"])
         obs_dim, act_dim = int(payload["obs_dim"]), int(payload["act_dim"])
         config = hparams.mpo
-        actor = GaussianActor(obs_dim, act_dim, config.hidden_sizes, config.min_std, config.max_std)
+        actor = GaussianActor(obs_dim, act_dim, config.hidden_sizes, config.min_std, config.max_std,
+                                       config.init_mean_scale, config.init_std)
         actor.load_state_dict(payload["agent"]["actor"])
         normalizer = None
         if config.normalize_actor:
