@@ -21,6 +21,7 @@ import collections
 import ctypes
 import dataclasses
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -366,8 +367,19 @@ class Trainer:
             line += f" speed {result['speed']:.3f} m/s"
         bar.write(line, file=sys.stderr)
         counters.next_eval_step = _next_multiple(counters.steps, self.options.eval_every)
+        self._keep_best(result)
         self.timers.eval += time.perf_counter() - start
         return result
+
+    def _keep_best(self, result: dict[str, float]) -> None:
+        """Keep the checkpoint of the best deterministic evaluation as RUN_DIR/best.ckpt (+ best.json):
+        off-policy training can lose a good policy later (a checkpoint that is pruned is gone)."""
+        best_file = self.run_dir / "best.json"
+        best = json.loads(best_file.read_text()) if best_file.exists() else None
+        if best is not None and best.get("return", -math.inf) >= result["return"]:
+            return
+        ckpt.save_checkpoint(self.run_dir / "best.ckpt", self.payload())
+        write_json_atomic(best_file, {"step": self.counters.steps, **result})
 
     def _log_train(self, logger: RunLogger) -> None:
         counters = self.counters

@@ -34,6 +34,9 @@ def register(subparsers) -> None:
                    help="scale a muscle's Fmax, e.g. soleus=0.83 (both legs) or soleus_r=0.9; repeatable")
     p.add_argument("--policy", help="a training run directory or checkpoint from `reflexdsl train`")
     p.add_argument("--residual", help="comma-separated parameter names to use as residual slots")
+    p.add_argument("--zero-residual", action="store_true",
+                   help="run the residual env with a = 0: the nominal controller, scored by the residual-mode "
+                        "reward (to compare with a residual --policy on the same reward)")
     p.add_argument("--seed", type=int, default=0, help="seed for the initial-state noise (default 0)")
     p.add_argument("--noise", type=float, nargs=2, metavar=("POS", "VEL"), default=(0.0, 0.0),
                    help="std of initial position (rad) and velocity (rad/s) noise (default 0 0)")
@@ -119,6 +122,10 @@ def run(args) -> int:
         mode = {"residual": "residual", "direct": "direct", "dep": "direct"}.get(policy.mode)
         if mode is None:
             raise UserError(f"{args.policy}: a {policy.mode!r} policy cannot drive the walker", exit_code=1)
+    if args.zero_residual:
+        if policy is not None:
+            raise UserError("--zero-residual and --policy exclude each other")
+        mode = "residual"
     residual = [s.strip() for s in args.residual.split(",")] if args.residual else None
     env = _make_env(args, mode, pushes, weakness, residual, record=True)
     if policy is not None:
