@@ -20,11 +20,5 @@ def register(subparsers) -> None:
                                    description=__doc__.splitlines()[0])
     targets = parser.add_subparsers(dest="bench_target", metavar="TARGET")
     for name in BENCH_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
-        module.register_bench(targets)
+        importlib.import_module(name).register_bench(targets)
     parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])

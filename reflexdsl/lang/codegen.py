@@ -85,14 +85,7 @@ def step_source(*, name: str, n_envs: int, n_terms: int, n_windows: int, n_slots
         "flat.take(index[h], out=gathered, mode='clip')  # mode clip: out= is not buffered",
     ]
     if n_slots:
-        body += [
-            "if residual is not None:",
-            "    if type(residual) is not ndarray:",
-            "        residual = asarray(residual, dtype=float)",
-            "    if residual.shape != residual_shape:",
-            "        residual = fix_residual_shape(residual)",
-            "    multiply(residual, residual_scale, out=res_2d)  # res_aug = [λ·a..., 1]",
-        ]
+        body += _residual_prologue("multiply(residual, residual_scale, out=res_2d)  # res_aug = [λ·a..., 1]")
         if has_thr_slots:
             body += [
                 "    dot(thr_slots, res_aug, out=thr_now)  # thr0·(1 + λa) on slot thresholds",
@@ -167,14 +160,7 @@ def _batch_source(sensor_keys: list[str], blocks: list[BlockCode], legs: list[in
         "take(flat, index[h], axis=0, out=gathered, mode='clip')  # every row's delayed value, (rows, n_envs)",
     ]
     if n_slots:
-        body += [
-            "if residual is not None:",
-            "    if type(residual) is not ndarray:",
-            "        residual = asarray(residual, dtype=float)",
-            "    if residual.shape != residual_shape:",
-            "        residual = fix_residual_shape(residual)",
-            "    multiply(residual.T, residual_scale, out=res)  # λ·a as (slots, n_envs)",
-        ]
+        body += _residual_prologue("multiply(residual.T, residual_scale, out=res)  # λ·a as (slots, n_envs)")
     for i, b in enumerate(blocks):
         if b.n_explicit:
             body += [f"subtract(xe_{i}, thr_{i}, out=xe_{i})  # block {i}: rows {b.rows[0]}:{b.rows[0] + b.n_explicit}"]
@@ -216,3 +202,15 @@ def _batch_source(sensor_keys: list[str], blocks: list[BlockCode], legs: list[in
         "return u  # = u_t.T, a (n_envs, muscles) view of the (muscles, n_envs) buffer",
     ]
     return "\n\ndef step(sensors, phase, residual=None):\n" + "".join(f"    {line}\n" for line in body)
+
+
+def _residual_prologue(scale_line: str) -> list[str]:
+    """Generated lines that accept a residual action of any array-like form, then scale it by λ."""
+    return [
+        "if residual is not None:",
+        "    if type(residual) is not ndarray:",
+        "        residual = asarray(residual, dtype=float)",
+        "    if residual.shape != residual_shape:",
+        "        residual = fix_residual_shape(residual)",
+        "    " + scale_line,
+    ]
