@@ -123,6 +123,7 @@ class H0918WalkEnv(gym.Env):
         self._delta_p = np.zeros(len(self.residual_names))
         self._prev_delta_p = np.zeros(len(self.residual_names))
         self._steps = 0
+        self._distance_start = 0.0
         self._max_steps = int(round(self.duration_s / (control_dt * frame_skip)))
 
     # ------------------------------------------------------------------ gym API
@@ -194,7 +195,7 @@ class H0918WalkEnv(gym.Env):
         com, comv = w.com()
         info: dict[str, Any] = {f"reward/{k}": v for k, v in terms.items()}
         info.update(time=w.time, speed=float(comv[0]), com_height=float(com[1]),
-                    distance=float(com[0]) - getattr(self, "_distance_start", float(com[0])),
+                    distance=float(com[0]) - self._distance_start,
                     phase=tuple(int(p) for p in w.phase[0]))
         return info
 

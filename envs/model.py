@@ -8,9 +8,7 @@ frame (x forward, y up), so `com_pos()[1]` is the height.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
-from functools import cached_property
 from pathlib import Path
 
 import mujoco
@@ -94,6 +92,7 @@ class H0918:
         self._comv_adr = int(m.sensor("com_vel").adr[0])
         self.body = {name: m.body(name).id for name in
                      ("pelvis", "torso", "femur_r", "tibia_r", "calcn_r", "femur_l", "tibia_l", "calcn_l")}
+        self._pelvis_id, self._calcn_r_id, self._calcn_l_id = (self.body[b] for b in ("pelvis", "calcn_r", "calcn_l"))
         self.foot_geoms = {side: {m.geom(f"{side}_heel").id, m.geom(f"{side}_toe").id} for side in ("r", "l")}
         self.geom_side = {g: i for i, side in enumerate(("r", "l")) for g in self.foot_geoms[side]}
         self.contact_spheres = [m.geom(n).id for n in ("r_heel", "r_toe", "l_heel", "l_toe")]
@@ -191,8 +190,9 @@ class H0918:
 
     def sagittal_foot_offsets(self, data: mujoco.MjData) -> tuple[float, float]:
         """Foot (calcn COM) x minus pelvis COM x, right and left (m): the gait state machine's 'sag' signal."""
-        px = data.xipos[self.body["pelvis"], 0]
-        return (float(data.xipos[self.body["calcn_r"], 0] - px), float(data.xipos[self.body["calcn_l"], 0] - px))
+        xi = data.xipos
+        px = xi[self._pelvis_id, 0]
+        return (float(xi[self._calcn_r_id, 0] - px), float(xi[self._calcn_l_id, 0] - px))
 
     def feet_relative_positions(self, data: mujoco.MjData) -> np.ndarray:
         """calcn_l COM − pelvis COM, then calcn_r COM − pelvis COM, figure frame (x, y, z): 6 values."""
@@ -207,11 +207,3 @@ class H0918:
         """Height of the lowest point of the four contact spheres (m), after mj_kinematics."""
         radius = self.model.geom_size[self.contact_spheres, 0]
         return float(np.min(data.geom_xpos[self.contact_spheres, 2] - radius))
-
-    @cached_property
-    def coordinate_ranges(self) -> np.ndarray:
-        out = np.zeros((9, 2))
-        for k, name in enumerate(COORDINATES):
-            j = self.model.joint(name)
-            out[k] = j.range if self.model.jnt_limited[j.id] else (-math.inf, math.inf)
-        return out

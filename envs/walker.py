@@ -112,7 +112,6 @@ class Walker:
         self.pushes = list(pushes)
         self.torso = self.h.body["torso"]
         self._com_z = self.h._com_adr + 2
-        self._pelvis, self._calcn_r, self._calcn_l = (self.h.body[b] for b in ("pelvis", "calcn_r", "calcn_l"))
         if gait is None:
             gait = GaitThresholds.from_mapping(dict(kernel.gait)) if kernel is not None else GaitThresholds()
         self.gait = GaitStateMachine(gait, self.h.leg_length)
@@ -196,9 +195,7 @@ class Walker:
         bw = self.h.body_weight
         ff = self.foot_force
         load = (math.hypot(ff[0, 0], ff[0, 1]) / bw, math.hypot(ff[1, 0], ff[1, 1]) / bw)
-        xi = self.data.xipos
-        px = xi[self._pelvis, 0]
-        phases = self.gait.update(load, (xi[self._calcn_r, 0] - px, xi[self._calcn_l, 0] - px))
+        phases = self.gait.update(load, self.h.sagittal_foot_offsets(self.data))
         self.phase[0, 0] = phases[0]
         self.phase[0, 1] = phases[1]
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import difflib
 import math
 from pathlib import Path
@@ -21,7 +22,7 @@ def register(subparsers) -> None:
         "walk", help="run the muscle-driven walker and report distance, speed and survival",
         description="Run the H0918 walker driven by a compiled reflex topology (and optionally a trained "
                     "policy); print distance, mean speed, time survived and why it stopped.",
-        epilog=EXAMPLES, formatter_class=_formatter())
+        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("topology", help="a .reflex topology file")
     p.add_argument("--params", help="a parameter file from `reflexdsl optimize` (default: the topology's literals)")
     p.add_argument("--speed", type=float, default=1.2, help="target speed, m/s (default 1.2)")
@@ -46,12 +47,6 @@ def register(subparsers) -> None:
     p.add_argument("--npz", help="write the trajectory as .npz")
     p.add_argument("--analyze", metavar="DIR", help="run the gait analysis on the trajectory, write it to DIR")
     p.set_defaults(func=run)
-
-
-def _formatter():
-    import argparse
-
-    return argparse.RawDescriptionHelpFormatter
 
 
 def parse_weakness(items: list[str]) -> dict[str, float]:
@@ -186,7 +181,6 @@ def run(args) -> int:
 
 
 def _make_env(args, mode, pushes, weakness, residual, record):
-    import reflexdsl
     from reflexdsl.envs import make
 
     try:
@@ -194,7 +188,5 @@ def _make_env(args, mode, pushes, weakness, residual, record):
                     duration_s=args.duration, pushes=pushes, weakness=weakness, residual=residual,
                     position_noise=args.noise[0], velocity_noise=args.noise[1], record=record,
                     render_mode="rgb_array" if args.video else None, swap_legs=args.swap)
-    except reflexdsl.ReflexError:
-        raise
-    except ValueError as exc:
+    except ValueError as exc:  # reflexdsl.ReflexError is a UserError and passes through
         raise UserError(str(exc)) from None

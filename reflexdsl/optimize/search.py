@@ -6,6 +6,7 @@ parameter; bounds come from the topology's literals. Parameters whose std is 0 a
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import pickle
 import signal
@@ -75,8 +76,6 @@ def _load_start(config: OptimizeConfig):
 def optimize(config: OptimizeConfig, progress=True) -> dict:
     import cma
     from tqdm import tqdm
-
-    import reflexdsl
 
     if config.generations < 1:
         raise UserError("--generations must be at least 1")
@@ -166,14 +165,12 @@ def optimize(config: OptimizeConfig, progress=True) -> dict:
         raise KeyboardInterrupt
     validated = _validate(config, text, space, state, es)
     _write_result(config, topo, kernel, space, state, validated=validated)
-    return {"state": state, "validated": validated, "out": config.out, "params": reflexdsl.read_params(
-        config.out, topo).values}
+    return {"state": state, "validated": validated, "out": config.out}
 
 
 def _validate(config: OptimizeConfig, text: str, space: SearchSpace, state: dict, es) -> dict:
     """Re-test the best-so-far and the CMA mean on `validate_s`-long episodes; keep the better one."""
-    settings = EpisodeSettings(**{**asdict(config.settings), "weights": config.settings.weights})
-    settings.duration_s = config.validate_s
+    settings = dataclasses.replace(config.settings, duration_s=config.validate_s)
     evaluator = Evaluator(text, str(config.topology), settings, space.names)
     candidates = {"best_sample": state["best_x"],
                   "cma_mean": np.clip(space.x0 + space.std * es.mean, space.lower, space.upper)}

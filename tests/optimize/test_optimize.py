@@ -48,7 +48,7 @@ def test_initial_states_are_the_same_for_every_call():
 def test_a_falling_candidate_pays_the_fall_term(kernel):
     from reflexdsl.envs.walker import InitialState, Walker
 
-    kernel.params = kernel.params  # the topology's literals: this walker falls within ~3 s
+    # the module's kernel keeps the topology's literals: with them the walker falls within ~3 s
     settings = EpisodeSettings(duration_s=4.0)
     result = run_episode(Walker(kernel), InitialState(), settings)
     assert not result["survived"] and 0 < result["time"] < 4.0
