@@ -21,6 +21,8 @@ from pathlib import Path
 DEFAULT_TOPOLOGY = "topologies/h0918_rs2.reflex"
 
 
+SCHEDULES = ("rounds", "spread", "overlap")
+
 def register_bench(subparsers) -> None:
     parser = subparsers.add_parser("train", help="training throughput: env steps/s and sim vs update time",
                                    description=__doc__.splitlines()[0])
@@ -35,8 +37,8 @@ def register_bench(subparsers) -> None:
     parser.add_argument("--envs", default="1,2,4", metavar="K,...", help="numbers of envs to compare")
     parser.add_argument("--vector", default="sync,async", metavar="KIND,...", help="sync and/or async")
     parser.add_argument("--threads", default="1", metavar="N,...", help="torch thread counts to compare")
-    parser.add_argument("--schedule", default="rounds,spread", metavar="KIND,...",
-                        help="update schedules to compare (spread is run with async envs only)")
+    parser.add_argument("--schedule", default="rounds,overlap", metavar="KIND,...",
+                        help="update schedules to compare: rounds, spread (async envs only), overlap")
     parser.set_defaults(func=run)
 
 
@@ -63,9 +65,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--envs and --threads take comma-separated whole numbers, e.g. 1,2,4") from None
     kinds = args.vector.split(",")
     schedules = args.schedule.split(",")
-    if (any(kind not in ("sync", "async") for kind in kinds) or any(s not in ("rounds", "spread") for s in schedules)
+    if (any(kind not in ("sync", "async") for kind in kinds) or any(s not in SCHEDULES for s in schedules)
             or min(env_counts + thread_counts) < 1):
-        raise UserError("--vector takes sync and/or async, --schedule rounds and/or spread; "
+        raise UserError("--vector takes sync and/or async, --schedule some of rounds, spread, overlap; "
                         "--envs and --threads must be positive")
     if args.steps < 2000:
         raise UserError("--steps must be at least 2000 (updates start after 1000 steps)")
@@ -93,7 +95,9 @@ def run(args: argparse.Namespace) -> int:
         total = timers["total"]
         shares = {name: 100 * timers[name] / total for name in ("sim", "act", "update")}
         rest = 100 - sum(shares.values())
-        per_batch = 1e3 * timers["update"] / max(summary["updates"], 1)
+        # "overlap": upd% is the loop's wait for the background thread; ms/minibatch is the thread's own time
+        update_wall = timers["update_background"] if schedule == "overlap" else timers["update"]
+        per_batch = 1e3 * update_wall / max(summary["updates"], 1)
         print(f"{n_envs:>4} {kind:>6} {schedule:>6} {threads:>3} {summary['session']['steps_per_s']:>8.0f} {shares['sim']:>5.1f} "
               f"{shares['act']:>5.1f} {shares['update']:>5.1f} {rest:>5.1f} {summary['steps'] / timers['sim']:>11.0f} "
               f"{per_batch:>12.2f} {1000 * cpu / summary['steps']:>14.3f} "

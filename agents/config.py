@@ -17,7 +17,7 @@ class MPOConfig:
     hidden_sizes: tuple[int, ...] = (256, 256)
     min_std: float = 1e-4
     max_std: float = 1.0
-    init_mean_scale: float = 1.0  # scale of the actor's mean head at init (residual mode: 0.01, start at a = 0)
+    init_mean_scale: float = 1.0  # scale of the actor's mean head at init (residual mode: 0, start exactly at a = 0)
     init_std: float | None = None  # initial action std (None: whatever softplus of the random head gives)
     # observation normalizer: running mean/std, std floored; applied to actor AND critic inputs
     # (the reference normalizes only the critic, by accident of a positional argument; see docs/TRAINING.md)
@@ -32,6 +32,10 @@ class MPOConfig:
     batch_iterations: int = 30
     steps_between_batches: int = 1000
     steps_before_batches: int = 200_000
+    # critic warm-up (ours; 0 in the reference): for this many steps after updates begin only the critic
+    # and its target learn, so the actor's first steps follow a critic that has already propagated values
+    # over its horizon instead of one that still mostly sees the immediate reward (docs/TRAINING.md)
+    actor_delay_steps: int = 0
     # optimizers (Adam, no weight decay, no gradient clipping)
     lr_actor: float = 3e-4
     lr_critic: float = 3e-4
@@ -92,7 +96,7 @@ class HyperParameters:
             hparams.mpo = dataclasses.replace(hparams.mpo, batch_size=100, batch_iterations=50,
                                               steps_between_batches=50, steps_before_batches=10_000, n_step=5)
         if mode == "residual":  # start at the nominal reflex controller (a ≈ 0) and explore around it
-            hparams.mpo = dataclasses.replace(hparams.mpo, init_mean_scale=0.01, init_std=0.3)
+            hparams.mpo = dataclasses.replace(hparams.mpo, init_mean_scale=0.0, init_std=0.3)
         return hparams
 
     def validate(self) -> None:
@@ -115,8 +119,9 @@ class HyperParameters:
             raise ValueError(f"mpo.hidden_sizes must be positive widths, got {mpo.hidden_sizes}")
         if not 0 <= mpo.discount <= 1 or not 0 < mpo.target_coeff <= 1:
             raise ValueError("mpo.discount must lie in [0, 1] and mpo.target_coeff in (0, 1]")
-        if mpo.steps_before_batches < 0 or dep.steps_dep_only < 0 or dep.time_dist < 0:
-            raise ValueError("mpo.steps_before_batches, dep.steps_dep_only and dep.time_dist must be >= 0")
+        if mpo.steps_before_batches < 0 or mpo.actor_delay_steps < 0 or dep.steps_dep_only < 0 or dep.time_dist < 0:
+            raise ValueError("mpo.steps_before_batches, mpo.actor_delay_steps, dep.steps_dep_only and dep.time_dist "
+                             "must be >= 0")
         if mpo.max_std < mpo.min_std:
             raise ValueError("mpo.max_std must be >= mpo.min_std")
         if not 0 <= dep.intervention_proba <= 1:

@@ -103,13 +103,16 @@ class MPO:
         return self.normalizer(obs) if self.config.normalize_actor else obs
 
     @torch.no_grad()
-    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
-        """Actions in the policy's space [-1, 1]^k (samples may leave it) for a batch of observations."""
+    def act(self, obs: np.ndarray, deterministic: bool = False, actor: nn.Module | None = None,
+            generator: torch.Generator | None = None) -> np.ndarray:
+        """Actions in the policy's space [-1, 1]^k (samples may leave it) for a batch of observations.
+        `actor`/`generator` replace the agent's own (the "overlap" schedule acts with a snapshot of the
+        actor and its own generator while a background thread updates the agent)."""
         obs_t = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
-        mean, std = self.actor(self.actor_input(obs_t))
+        mean, std = (actor or self.actor)(self.actor_input(obs_t))
         if deterministic:
             return mean.numpy()
-        noise = torch.randn(mean.shape, generator=self.generator)
+        noise = torch.randn(mean.shape, generator=generator or self.generator)
         return (mean + std * noise).numpy()
 
     def _sample(self, mean: torch.Tensor, std: torch.Tensor, count: int) -> torch.Tensor:
@@ -118,12 +121,15 @@ class MPO:
 
     # ---- learning
 
-    def update(self, batch: dict[str, np.ndarray]) -> dict[str, float]:
+    def update(self, batch: dict[str, np.ndarray], actor: bool = True) -> dict[str, float]:
+        """One minibatch: critic, then (unless `actor` is False, the critic warm-up) actor and duals, then
+        the Polyak step of both targets."""
         obs = torch.from_numpy(batch["obs"])
         next_obs = torch.from_numpy(batch["next_obs"])
         stats = self.update_critic(obs, torch.from_numpy(batch["actions"]), torch.from_numpy(batch["rewards"]),
                                    next_obs, torch.from_numpy(batch["discounts"]))
-        stats.update(self.update_actor(obs))
+        if actor:
+            stats.update(self.update_actor(obs))
         self.update_targets()
         return stats
 

@@ -9,6 +9,10 @@ the same number of minibatch updates, `batch_iterations` per `steps_between_batc
 - "spread": one at a time, as soon as the step count has earned it, run while the async env workers
   compute the next step, so learning and simulation use both cores at once. Which minibatch runs
   after which step depends only on step counts, so a seed still gives one trajectory.
+- "overlap": each group runs in a background thread while the envs go on stepping with a snapshot of
+  the actor taken when the previous group finished (so acting lags learning by one group). The group's
+  minibatches are drawn from the replay before the thread starts, and the snapshot is replaced only at
+  group starts, evaluations and checkpoints, so a seed still gives one trajectory.
 A checkpoint holds everything needed to
 continue from the same step: networks, targets, optimizers, duals, normalizer, counters, RNG states,
 DEP state and (optionally) the replay buffer. The envs themselves are not saved: a resumed run starts
@@ -18,11 +22,13 @@ fresh episodes.
 from __future__ import annotations
 
 import collections
+import copy
 import ctypes
 import dataclasses
 import json
 import math
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,7 +68,7 @@ class RunOptions:
     n_envs: int = 1
     seed: int = 0
     vectorization: str = "sync"
-    schedule: str = "rounds"  # or "spread" (see above); "spread" overlaps only with async envs
+    schedule: str = "rounds"  # or "spread" / "overlap" (see above); "spread" overlaps only with async envs
     eval_every: int = 10_000
     eval_episodes: int = 3
     checkpoint_every: int = 50_000
@@ -96,7 +102,8 @@ class Timers:
 
     sim: float = 0.0
     act: float = 0.0
-    update: float = 0.0
+    update: float = 0.0  # "overlap": only the time the loop waited for the background group
+    update_background: float = 0.0  # "overlap": wall time of the background groups themselves
     sim_cpu: float = 0.0
     update_cpu: float = 0.0
     eval: float = 0.0
@@ -106,8 +113,8 @@ class Timers:
     def shares(self) -> dict[str, float]:
         if self.total <= 0:
             return {}
-        return {f"share_{name}": getattr(self, name) / self.total
-                for name in ("sim", "act", "update", "eval", "checkpoint")}
+        names = ["sim", "act", "update", "eval", "checkpoint"] + (["update_background"] if self.update_background else [])
+        return {f"share_{name}": getattr(self, name) / self.total for name in names}
 
 
 class Trainer:
@@ -151,6 +158,15 @@ class Trainer:
         self.logged_at = (0, time.perf_counter())
         self.resumed = False
         self.last_checkpoint: Path | None = None
+        # "overlap": the actor the envs are driven with, its own sampling generator, the running group
+        self.overlap = options.schedule == "overlap"
+        self.acting_actor = copy.deepcopy(self.agent.actor) if self.overlap else None
+        self.acting_generator = torch.Generator().manual_seed(options.seed + 1) if self.overlap else None
+        self._group: threading.Thread | None = None
+        self._group_result: tuple | None = None
+        self._group_error: BaseException | None = None
+        # CPU seconds of this thread: with "overlap" the process clock would also count the learner thread
+        self._cpu_clock = time.thread_time if self.overlap else time.process_time
 
     # ---- checkpoints
 
@@ -170,6 +186,7 @@ class Trainer:
             "switch": None if self.switch is None else {
                 **self.switch.state_dict(), "rng": self.switch.rng.bit_generator.state},
             "replay": self.replay.state_dict() if self.options.save_replay else None,
+            "acting_generator": None if self.acting_generator is None else self.acting_generator.get_state(),
         }
 
     def restore(self, payload: dict[str, Any]) -> None:
@@ -177,6 +194,10 @@ class Trainer:
         self.agent.load_state_dict(payload["agent"])
         self.counters = Counters(**payload["counters"])
         self.rng.bit_generator.state = payload["rng"]
+        if self.overlap:
+            self.acting_actor.load_state_dict(self.agent.actor.state_dict())
+            if payload.get("acting_generator") is not None:
+                self.acting_generator.set_state(payload["acting_generator"])
         if self.dep is not None:
             self.dep.load_state_dict(payload["dep"])
             self.switch.load_state_dict(payload["switch"])
@@ -189,6 +210,7 @@ class Trainer:
         self.resumed = True
 
     def save_checkpoint(self) -> Path:
+        self._finish_group()
         path = ckpt.checkpoint_path(self.run_dir, self.counters.steps)
         if path == self.last_checkpoint:  # nothing happened since it was written
             return path
@@ -221,7 +243,7 @@ class Trainer:
                 self.evaluate(logger, bar)
             while counters.steps < options.steps:
                 obs, episode_return, episode_length = self._step(obs, episode_return, episode_length, bar)
-                if options.schedule == "rounds":
+                if options.schedule in ("rounds", "overlap"):
                     self._maybe_update_round()
                 if options.eval_every > 0 and counters.steps >= counters.next_eval_step:
                     self.evaluate(logger, bar)
@@ -239,7 +261,7 @@ class Trainer:
             final_checkpoint = self.save_checkpoint()
         except KeyboardInterrupt:
             bar.close()
-            path = self.save_checkpoint()
+            path = self.save_checkpoint()  # waits for a background group first
             print(f"interrupted at step {counters.steps}; saved {path}", file=sys.stderr)
             raise
         finally:
@@ -256,7 +278,7 @@ class Trainer:
         self.agent.normalizer.record(obs)
         actions = self._actions(obs)
         t1 = time.perf_counter()
-        c1 = time.process_time()
+        c1 = self._cpu_clock()
         if self.options.schedule == "spread" and self.options.vectorization == "async":
             self.envs.step_async(self.action_map(actions))
             update_s = self._spread_updates(len(obs))
@@ -265,13 +287,13 @@ class Trainer:
             self._spread_updates(len(obs))  # nothing to overlap with: the envs step in this process
             update_s = 0.0
             t1 = time.perf_counter()
-            c1 = time.process_time()
+            c1 = self._cpu_clock()
             next_obs, rewards, terminated, truncated, info = self.envs.step(self.action_map(actions))
         else:
             update_s = 0.0
             next_obs, rewards, terminated, truncated, info = self.envs.step(self.action_map(actions))
         t2 = time.perf_counter()
-        c2 = time.process_time()
+        c2 = self._cpu_clock()
         ended = terminated | truncated
         true_next = next_obs
         if "_final_obs" in info and np.any(info["_final_obs"]):
@@ -298,26 +320,80 @@ class Trainer:
 
     def _actions(self, obs: np.ndarray) -> np.ndarray:
         if self.switch is None:
-            return self.agent.act(obs)
+            return self._policy_actions(obs)
         source = self.switch.choose(self.counters.steps, self.counters.episodes)
         if source == DEPSwitch.POLICY_ONLY:
-            return self.agent.act(obs)
+            return self._policy_actions(obs)
         dep_actions = self.dep.step(obs[:, LENGTHS_BLOCK])
         if source == DEPSwitch.DEP:
             self.dep_steps += 1
             return dep_actions
+        return self._policy_actions(obs)
+
+    def _policy_actions(self, obs: np.ndarray) -> np.ndarray:
+        if self.overlap:
+            return self.agent.act(obs, actor=self.acting_actor, generator=self.acting_generator)
         return self.agent.act(obs)
 
     def _learning(self) -> bool:
         return (self.counters.steps >= self.counters.updates_from_step
                 and len(self.replay) >= self.hparams.mpo.batch_size)
 
+    def _actor_learning(self) -> bool:
+        """False during the critic warm-up (`mpo.actor_delay_steps` after updates begin)."""
+        return self.counters.steps >= self.counters.updates_from_step + self.hparams.mpo.actor_delay_steps
+
     def _maybe_update_round(self) -> None:
         counters, mpo = self.counters, self.hparams.mpo
         if not self._learning() or counters.steps - counters.last_update_step < mpo.steps_between_batches:
             return
-        self._minibatches(mpo.batch_iterations)
+        if self.overlap:
+            self._start_group()
+        else:
+            self._minibatches(mpo.batch_iterations)
         counters.last_update_step = counters.steps
+
+    # ---- "overlap": one group of minibatches in a background thread
+
+    def _start_group(self) -> None:
+        """Finish the running group, then draw the next group's minibatches here (so the draws follow the
+        step count alone) and update the agent with them in a background thread."""
+        self._finish_group()
+        mpo = self.hparams.mpo
+        self.agent.normalizer.commit()
+        batches = [self.replay.sample(mpo.batch_size, self.rng) for _ in range(mpo.batch_iterations)]
+        self._group = threading.Thread(target=self._run_group, args=(batches, self._actor_learning()),
+                                       name="mpo-updates", daemon=True)
+        self._group.start()
+
+    def _run_group(self, batches: list[dict[str, np.ndarray]], actor: bool) -> None:
+        start, start_cpu = time.perf_counter(), time.thread_time()
+        try:
+            totals: dict[str, float] = collections.defaultdict(float)
+            for batch in batches:
+                for key, value in self.agent.update(batch, actor=actor).items():
+                    totals[key] += value
+            self._group_result = (totals, len(batches), time.perf_counter() - start, time.thread_time() - start_cpu)
+        except BaseException as error:  # handed to the loop's thread by _finish_group
+            self._group_error = error
+
+    def _finish_group(self) -> None:
+        """Wait for the background group (if any), count it, and act with the updated actor from now on."""
+        if self._group is None:
+            return
+        start = time.perf_counter()
+        self._group.join()
+        self.timers.update += time.perf_counter() - start
+        self._group = None
+        if self._group_error is not None:
+            error, self._group_error = self._group_error, None
+            raise error
+        totals, count, wall, cpu = self._group_result
+        self.counters.updates += count
+        self.update_stats = {key: value / count for key, value in totals.items()}
+        self.timers.update_background += wall
+        self.timers.update_cpu += cpu
+        self.acting_actor.load_state_dict(self.agent.actor.state_dict())
 
     def _spread_updates(self, new_steps: int) -> float:
         """Run the minibatches earned by the steps so far (before this vector step's transitions)."""
@@ -337,7 +413,8 @@ class Trainer:
             if self.counters.updates % mpo.batch_iterations == 0:  # a new group: refresh normalization
                 self.agent.normalizer.commit()
                 self._update_totals = collections.defaultdict(float)
-            for key, value in self.agent.update(self.replay.sample(mpo.batch_size, self.rng)).items():
+            batch = self.replay.sample(mpo.batch_size, self.rng)
+            for key, value in self.agent.update(batch, actor=self._actor_learning()).items():
                 self._update_totals[key] += value
             self.counters.updates += 1
             if self.counters.updates % mpo.batch_iterations == 0:
@@ -349,6 +426,7 @@ class Trainer:
         return elapsed
 
     def evaluate(self, logger: RunLogger, bar) -> dict[str, float]:
+        self._finish_group()
         start = time.perf_counter()
         if self.eval_env is None:
             self.eval_env = make_env(self.spec)
@@ -417,6 +495,9 @@ class Trainer:
         }
 
     def close(self) -> None:
+        if self._group is not None:  # an error elsewhere: let the thread end before the process does
+            self._group.join()
+            self._group = None
         try:
             self.envs.close()
         except Exception:  # a worker already gone (Ctrl-C reaches the whole process group)

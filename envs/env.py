@@ -196,7 +196,7 @@ class H0918WalkEnv(gym.Env):
         info: dict[str, Any] = {f"reward/{k}": v for k, v in terms.items()}
         info.update(time=w.time, speed=float(comv[0]), com_height=float(com[1]),
                     distance=float(com[0]) - self._distance_start,
-                    phase=tuple(int(p) for p in w.phase[0]))
+                    phase=tuple(w.phase[0].tolist()))
         return info
 
     def _observation(self) -> np.ndarray:

@@ -49,13 +49,13 @@ class GaitStateMachine:
     def update(self, load: tuple[float, float], sag: tuple[float, float]) -> list[GaitPhase]:
         """Advance both legs. `load` = per-leg ground load / body weight; `sag` = foot x − pelvis COM x (m)."""
         t = self.thresholds
-        swing_threshold = t.stance_load_threshold if t.swing_load_threshold is None else t.swing_load_threshold
+        stance_threshold = t.stance_load_threshold
+        swing_threshold = stance_threshold if t.swing_load_threshold is None else t.swing_load_threshold
         length = self.leg_length
-        stance_ok = [load[i] > t.stance_load_threshold for i in (0, 1)]
-        swing_ok = [load[i] <= swing_threshold for i in (0, 1)]
-        late_ok = [sag[i] < t.late_stance_threshold * length for i in (0, 1)]
-        liftoff_ok = [sag[i] < t.liftoff_threshold * length for i in (0, 1)]
-        landing_ok = [sag[i] > t.landing_threshold * length for i in (0, 1)]
+        late_stance_x = t.late_stance_threshold * length
+        liftoff_x = t.liftoff_threshold * length
+        landing_x = t.landing_threshold * length
+        stance_ok = (load[0] > stance_threshold, load[1] > stance_threshold)
         new = list(self.phase)
         for i in (0, 1):
             j = 1 - i
@@ -65,27 +65,27 @@ class GaitStateMachine:
                 if stance_ok[i]:
                     if other_loaded_and_ahead:
                         phase = GaitPhase.LIFTOFF
-                    elif late_ok[i]:
+                    elif sag[i] < late_stance_x:
                         phase = GaitPhase.LATE_STANCE
                     else:
                         phase = GaitPhase.EARLY_STANCE
                 else:
-                    phase = GaitPhase.LANDING if landing_ok[i] else GaitPhase.SWING
+                    phase = GaitPhase.LANDING if sag[i] > landing_x else GaitPhase.SWING
             elif phase == GaitPhase.EARLY_STANCE:
                 if other_loaded_and_ahead:
                     phase = GaitPhase.LIFTOFF
-                elif late_ok[i]:
+                elif sag[i] < late_stance_x:
                     phase = GaitPhase.LATE_STANCE
             elif phase == GaitPhase.LATE_STANCE:
-                if other_loaded_and_ahead or liftoff_ok[i]:
+                if other_loaded_and_ahead or sag[i] < liftoff_x:
                     phase = GaitPhase.LIFTOFF
             elif phase == GaitPhase.LIFTOFF:
-                if swing_ok[i]:
+                if load[i] <= swing_threshold:
                     phase = GaitPhase.SWING
             elif phase == GaitPhase.SWING:
                 if stance_ok[i] and sag[i] > sag[j]:
                     phase = GaitPhase.EARLY_STANCE
-                elif not stance_ok[i] and landing_ok[i]:
+                elif not stance_ok[i] and sag[i] > landing_x:
                     phase = GaitPhase.LANDING
             elif phase == GaitPhase.LANDING:
                 if stance_ok[i]:

@@ -90,6 +90,9 @@ class H0918:
         self.hard_limit_sensors = np.array([m.sensor(f"hardlimit_{dof}").adr[0] for dof in LEG_DOFS])
         self._com_adr = int(m.sensor("com_pos").adr[0])
         self._comv_adr = int(m.sensor("com_vel").adr[0])
+        # MuJoCo x and z are the figures' x and y
+        self._com_xy = np.array([self._com_adr, self._com_adr + 2])
+        self._comv_xy = np.array([self._comv_adr, self._comv_adr + 2])
         self.body = {name: m.body(name).id for name in
                      ("pelvis", "torso", "femur_r", "tibia_r", "calcn_r", "femur_l", "tibia_l", "calcn_l")}
         self._pelvis_id, self._calcn_r_id, self._calcn_l_id = (self.body[b] for b in ("pelvis", "calcn_r", "calcn_l"))
@@ -158,32 +161,34 @@ class H0918:
         """Ground reaction force on each foot in the figures' frame: (2, 2) = [[Fx_r, Fy_r], [Fx_l, Fy_l]] (N)."""
         if out is None:
             out = np.zeros((2, 2))
-        else:
-            out[:] = 0.0
+        # summed in Python floats and written once: numpy scalar indexing costs more than the arithmetic
+        force = [[0.0, 0.0], [0.0, 0.0]]
         wrench = self._wrench
         side_of = self.geom_side
-        for i in range(data.ncon):
-            contact = data.contact[i]
-            side = side_of.get(contact.geom2)
+        contacts = data.contact
+        frames = contacts.frame
+        for i, (geom1, geom2) in enumerate(contacts.geom.tolist()):
+            side = side_of.get(geom2)
             sign = 1.0
             if side is None:
-                side = side_of.get(contact.geom1)
+                side = side_of.get(geom1)
                 sign = -1.0
                 if side is None:
                     continue
             mujoco.mj_contactForce(self.model, data, i, wrench)
+            fn, f1, f2 = wrench[:3].tolist()
             # force on geom2 = frame^T f; the frame's rows are the normal and the two tangents
-            f = contact.frame
-            fn, f1, f2 = wrench[0], wrench[1], wrench[2]
-            out[side, 0] += sign * (f[0] * fn + f[3] * f1 + f[6] * f2)
-            out[side, 1] += sign * (f[2] * fn + f[5] * f1 + f[8] * f2)
+            f = frames[i].tolist()
+            force[side][0] += sign * (f[0] * fn + f[3] * f1 + f[6] * f2)
+            force[side][1] += sign * (f[2] * fn + f[5] * f1 + f[8] * f2)
+        out[:] = force
         return out
 
     def com(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Whole-body centre of mass position and velocity, figure frame (x, y), from the model's
         subtreecom/subtreelinvel sensors on the pelvis (the root of every moving body)."""
         s = data.sensordata
-        return np.array([s[self._com_adr], s[self._com_adr + 2]]), np.array([s[self._comv_adr], s[self._comv_adr + 2]])
+        return s[self._com_xy], s[self._comv_xy]
 
     def torso_com_height(self, data: mujoco.MjData) -> float:
         return float(data.xipos[self.body["torso"], 2])

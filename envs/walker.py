@@ -184,20 +184,21 @@ class Walker:
     # ------------------------------------------------------------------ loop
     def _read_sensors(self) -> None:
         h, d = self.h, self.data
+        qpos, qvel = d.qpos, d.qvel
         h.muscle_sensors(d, self._length, self._velocity, self._force)
-        self._pitch[0] = d.qpos[h.tilt_q]
-        self._pitch_rate[0] = d.qvel[h.tilt_v]
-        self._dof_pos[:] = d.qpos[h.leg_qpos_slice]
-        self._dof_vel[:] = d.qvel[h.leg_qvel_slice]
+        self._pitch[0] = qpos[h.tilt_q]
+        self._pitch_rate[0] = qvel[h.tilt_v]
+        self._dof_pos[:] = qpos[h.leg_qpos_slice]
+        self._dof_vel[:] = qvel[h.leg_qvel_slice]
         h.foot_forces(d, self.foot_force)
 
     def _update_phase(self) -> None:
         bw = self.h.body_weight
-        ff = self.foot_force
-        load = (math.hypot(ff[0, 0], ff[0, 1]) / bw, math.hypot(ff[1, 0], ff[1, 1]) / bw)
-        phases = self.gait.update(load, self.h.sagittal_foot_offsets(self.data))
-        self.phase[0, 0] = phases[0]
-        self.phase[0, 1] = phases[1]
+        (fx_r, fy_r), (fx_l, fy_l) = self.foot_force.tolist()
+        load = (math.hypot(fx_r, fy_r) / bw, math.hypot(fx_l, fy_l) / bw)
+        right, left = self.gait.update(load, self.h.sagittal_foot_offsets(self.data))
+        self.phase[0, 0] = right
+        self.phase[0, 1] = left
 
     def control_step(self, residual: np.ndarray | None = None, excitation: np.ndarray | None = None) -> bool:
         """Advance one control step. Returns False (and sets `error` or leaves it None on a fall) when the
@@ -237,8 +238,8 @@ class Walker:
             names = [w.name for k, w in enumerate(_BAD_WARNINGS) if counts[k] > self._warning_counts[k]]
             self.error = f"simulation became unstable at t = {self.time:.3f} s ({', '.join(names) or 'reset'})"
             return False
-        speed2 = float(np.dot(d.qvel, d.qvel))
-        if not (speed2 < MAX_ABS_QVEL ** 2 and math.isfinite(float(d.qpos.sum()))):
+        qvel = d.qvel
+        if not (np.dot(qvel, qvel) < MAX_ABS_QVEL ** 2 and math.isfinite(d.qpos.sum())):
             self.error = f"simulation exploded at t = {self.time:.3f} s (non-finite or runaway state)"
             return False
         return True

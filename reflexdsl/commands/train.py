@@ -48,9 +48,10 @@ def register(subparsers) -> None:
     parser.add_argument("--vector", choices=("auto", "sync", "async"),
                         help="how the K envs step: in this process (sync) or in worker processes (async); "
                              "auto = async for the walker with K >= 2 (default auto)")
-    parser.add_argument("--schedule", choices=("rounds", "spread"),
+    parser.add_argument("--schedule", choices=("rounds", "spread", "overlap"),
                         help="MPO updates in rounds of batch_iterations every steps_between_batches steps (the "
-                             "reference; default), or spread one at a time while async envs step (same count)")
+                             "reference; default), spread one at a time while async envs step, or each round in "
+                             "a background thread while the envs step with the previous round's actor (same count)")
     parser.add_argument("--seed", type=int, metavar="S", help="seed for networks, sampling and envs (default 0)")
     parser.add_argument("--eval-every", type=_count0, metavar="N", help="steps between evaluations (0: never)")
     parser.add_argument("--eval-episodes", type=_positive, metavar="N", help="episodes per evaluation (default 3)")

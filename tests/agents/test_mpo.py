@@ -225,3 +225,20 @@ def test_state_round_trip_reproduces_weights_and_sampling():
         assert torch.equal(a, b)
     assert np.array_equal(agent.act(batch["obs"]), copy.act(batch["obs"]))  # same sampling RNG state
     assert agent.update(batch) == copy.update(batch)  # and the same next update
+
+
+def test_residual_mode_starts_exactly_at_the_nominal_controller_and_still_learns():
+    """Residual mode zeroes the mean head: the untrained deterministic action is a = 0 for every state
+    (p = p0 exactly), the exploration std is 0.3, and one actor update moves the mean off zero."""
+    from reflexdsl.agents.config import HyperParameters
+
+    config = HyperParameters.for_mode("residual").mpo
+    agent = MPO(121, 4, config, seed=3)
+    obs = np.random.default_rng(0).normal(size=(64, 121)).astype(np.float32) * 5
+    assert np.array_equal(agent.act(obs, deterministic=True), np.zeros((64, 4), np.float32))
+    _, std = agent.actor(agent.actor_input(torch.from_numpy(obs)))
+    assert torch.allclose(std, torch.full_like(std, 0.3), atol=0.02)
+    batch = {"obs": obs, "next_obs": obs, "actions": np.full((64, 4), 0.5, np.float32),
+             "rewards": np.ones(64, np.float32), "discounts": np.full(64, 0.99, np.float32)}
+    agent.update(batch)
+    assert np.abs(agent.act(obs, deterministic=True)).max() > 0

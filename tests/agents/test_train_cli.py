@@ -208,6 +208,65 @@ def test_spread_schedule_is_reproducible_and_runs_as_many_updates(tmp_path):
     assert 0 <= rounds["counters"]["updates"] - first["counters"]["updates"] <= 2 + 1  # batch_iterations = 2
 
 
+def test_overlap_schedule_is_reproducible_and_runs_the_reference_rounds(tmp_path):
+    """Rounds in a background thread: the same seed gives bitwise the same run whatever the thread's
+    timing, the same number of minibatches as "rounds", and acting lags learning by one round."""
+    def train(name, *extra):
+        out = tmp_path / name
+        assert main(["train", *QUICK, "--steps", "400", "--envs", "2", "--eval-every", "200", *extra,
+                     "--out", str(out)]) == 0
+        return out, load_checkpoint(list_checkpoints(out)[-1][1])
+
+    (run_a, first), (_, second) = train("a", "--schedule", "overlap"), train("b", "--schedule", "overlap")
+    _, rounds = train("c", "--schedule", "rounds")
+    assert first["options"]["schedule"] == "overlap"
+    for key, value in first["agent"]["actor"].items():
+        assert torch.equal(second["agent"]["actor"][key], value)
+        assert not torch.equal(rounds["agent"]["actor"][key], value)  # acted with a lagging actor
+    assert first["counters"]["updates"] == rounds["counters"]["updates"] > 0
+    assert first["acting_generator"] is not None and rounds["acting_generator"] is None
+    row = rows(run_a / "train.csv")[-1]
+    assert float(row["share_update_background"]) > 0 and row["critic/loss"]
+
+
+def test_overlap_run_resumes(tmp_path):
+    out = tmp_path / "run"
+    assert main(["train", *QUICK, "--steps", "300", "--schedule", "overlap", "--eval-every", "0",
+                 "--checkpoint-every", "150", "--out", str(out)]) == 0
+    assert main(["train", "--steps", "450", "--resume", "--out", str(out)]) == 0
+    payload = load_checkpoint(list_checkpoints(out)[-1][1])
+    assert payload["counters"]["steps"] == 450 and payload["options"]["schedule"] == "overlap"
+
+
+def test_actor_delay_trains_only_the_critic_first(tmp_path):
+    """During mpo.actor_delay_steps after learning begins the actor keeps its initial weights while
+    the critic learns; train.csv then has critic columns but no actor statistics."""
+    def train(name, delay):
+        out = tmp_path / name
+        assert main(["train", *QUICK, "--steps", "300", "--eval-every", "0", "--log-every", "300",
+                     "--set", f"mpo.actor_delay_steps={delay}", "--out", str(out)]) == 0
+        return out, load_checkpoint(list_checkpoints(out)[-1][1])
+
+    from reflexdsl.agents.config import HyperParameters
+    from reflexdsl.agents.mpo import MPO
+
+    (delayed_dir, delayed), (_, plain) = train("delayed", 1000), train("plain", 0)
+    assert delayed["counters"]["updates"] == plain["counters"]["updates"] > 0
+    fresh = MPO(delayed["obs_dim"], delayed["act_dim"],
+                HyperParameters.from_dict(delayed["hyperparameters"]).mpo, seed=0)
+    for name, value in fresh.actor.state_dict().items():
+        assert torch.equal(delayed["agent"]["actor"][name], value)
+    assert any(not torch.equal(plain["agent"]["actor"][k], v) for k, v in fresh.actor.state_dict().items())
+    assert any(not torch.equal(delayed["agent"]["critic"][k], v) for k, v in fresh.critic.state_dict().items())
+    row = rows(delayed_dir / "train.csv")[-1]
+    assert row["critic/loss"] and not row.get("actor/kl_mean")
+
+
+def test_negative_actor_delay_is_refused(capsys):
+    fails(capsys, ["train", *QUICK, "--steps", "300", "--set", "mpo.actor_delay_steps=-1", "--out", "x"], 2,
+          "mpo.actor_delay_steps")
+
+
 LEARN = ["--env-id", "Pendulum-v1", "--steps", "4000", "--seed", "0", "--eval-every", "4000", "--eval-episodes", "3",
          "--no-tensorboard", "--set", "mpo.steps_before_batches=500", "--set", "mpo.steps_between_batches=1",
          "--set", "mpo.batch_iterations=1", "--set", "mpo.n_step=3", "--set", "mpo.lr_actor=1e-3",
