@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "reflexdsl.commands.params",
     "reflexdsl.commands.import_scone",
     "reflexdsl.commands.walk",
+    "reflexdsl.commands.evaluate",
     "reflexdsl.commands.optimize",
     "reflexdsl.commands.analyze",
     "reflexdsl.commands.train",

@@ -26,13 +26,7 @@ def register(subparsers) -> None:
     p.add_argument("topology", help="a .reflex topology file")
     p.add_argument("--params", help="a parameter file from `reflexdsl optimize` (default: the topology's literals)")
     p.add_argument("--speed", type=float, default=1.2, help="target speed, m/s (default 1.2)")
-    p.add_argument("--duration", type=float, default=25.0, help="episode length, s (default 25)")
-    p.add_argument("--push", type=float, metavar="FORCE_N", help="backward torso push force, N")
-    p.add_argument("--push-start", type=float, default=3.0, metavar="S", help="push start time, s (default 3.0)")
-    p.add_argument("--push-duration", type=float, default=0.1, metavar="S", help="push duration, s (default 0.1)")
-    p.add_argument("--push-period", type=float, metavar="S", help="repeat the push every S seconds")
-    p.add_argument("--weakness", action="append", default=[], metavar="MUSCLE=SCALE",
-                   help="scale a muscle's Fmax, e.g. soleus=0.83 (both legs) or soleus_r=0.9; repeatable")
+    add_scenario_arguments(p)
     p.add_argument("--policy", help="a training run directory or checkpoint from `reflexdsl train`")
     p.add_argument("--residual", help="comma-separated parameter names to use as residual slots")
     p.add_argument("--zero-residual", action="store_true",
@@ -47,6 +41,53 @@ def register(subparsers) -> None:
     p.add_argument("--npz", help="write the trajectory as .npz")
     p.add_argument("--analyze", metavar="DIR", help="run the gait analysis on the trajectory, write it to DIR")
     p.set_defaults(func=run)
+
+
+def add_scenario_arguments(p) -> None:
+    """The episode's conditions shared by `walk` and `evaluate`: length, pushes, weakness."""
+    p.add_argument("--duration", type=float, default=25.0, help="episode length, s (default 25)")
+    p.add_argument("--push", type=float, metavar="FORCE_N", help="backward torso push force, N")
+    p.add_argument("--push-start", type=float, default=3.0, metavar="S", help="push start time, s (default 3.0)")
+    p.add_argument("--push-duration", type=float, default=0.1, metavar="S", help="push duration, s (default 0.1)")
+    p.add_argument("--push-period", type=float, metavar="S", help="repeat the push every S seconds")
+    p.add_argument("--weakness", action="append", default=[], metavar="MUSCLE=SCALE",
+                   help="scale a muscle's Fmax, e.g. soleus=0.83 (both legs) or soleus_r=0.9; repeatable")
+
+
+def scenario_from_args(args) -> tuple[list, dict[str, float]]:
+    """Check speed, duration, noise and pushes; return (pushes, weakness). UserError on bad values."""
+    from reflexdsl.envs.walker import Push
+
+    if not (args.speed > 0 and math.isfinite(args.speed)):
+        raise UserError(f"--speed must be a positive number of m/s, got {args.speed}")
+    if not (args.duration > 0 and math.isfinite(args.duration)):
+        raise UserError(f"--duration must be a positive number of seconds, got {args.duration}")
+    if not all(n >= 0 and math.isfinite(n) for n in args.noise):
+        raise UserError(f"--noise takes two standard deviations >= 0 (rad, rad/s), got {args.noise[0]} {args.noise[1]}")
+    pushes = []
+    if args.push is not None:
+        if args.push < 0 or not math.isfinite(args.push):
+            raise UserError(f"--push must be a non-negative force in newtons (a backward push), got {args.push}",
+                            hint="the push always acts backward; give its magnitude")
+        try:
+            pushes.append(Push(args.push, args.push_start, args.push_duration, args.push_period))
+        except ValueError as exc:
+            raise UserError(f"--push: {exc}") from None
+    return pushes, parse_weakness(args.weakness)
+
+
+def load_policy_for_user(path: str):
+    """`load_policy`, with a missing, corrupt or foreign file reported as a UserError (exit code 1)."""
+    from reflexdsl.agents import load_policy
+    from reflexdsl.agents.checkpoint import CheckpointError
+
+    if not Path(path).exists():
+        raise UserError(f"{path}: no such policy file or run directory", hint="train one with `reflexdsl train`",
+                        exit_code=1)
+    try:
+        return load_policy(path)
+    except CheckpointError as exc:
+        raise UserError(str(exc), exit_code=1) from None
 
 
 def parse_weakness(items: list[str]) -> dict[str, float]:
@@ -79,41 +120,19 @@ def parse_weakness(items: list[str]) -> dict[str, float]:
 def run(args) -> int:
     import numpy as np
 
-    from reflexdsl.envs.walker import Push
-
     if not Path(args.topology).exists():
         raise UserError(f"{args.topology}: no such topology file", exit_code=1)
     if args.params and not Path(args.params).exists():
         raise UserError(f"{args.params}: no such parameter file", hint="make one with `reflexdsl optimize`",
                         exit_code=1)
-    if not (args.speed > 0 and math.isfinite(args.speed)):
-        raise UserError(f"--speed must be a positive number of m/s, got {args.speed}")
-    if not (args.duration > 0 and math.isfinite(args.duration)):
-        raise UserError(f"--duration must be a positive number of seconds, got {args.duration}")
-    if not all(n >= 0 and math.isfinite(n) for n in args.noise):
-        raise UserError(f"--noise takes two standard deviations >= 0 (rad, rad/s), got {args.noise[0]} {args.noise[1]}")
-    if args.policy and not Path(args.policy).exists():
-        raise UserError(f"{args.policy}: no such policy file or run directory", hint="train one with `reflexdsl train`",
-                        exit_code=1)
+    pushes, weakness = scenario_from_args(args)
     for option, path, suffix in (("--sto", args.sto, ".sto"), ("--npz", args.npz, ".npz")):
         if path and Path(path).suffix != suffix:  # checked now, not after a 25 s run
             raise UserError(f"{option} {path}: the file name must end in {suffix}")
-    pushes = []
-    if args.push is not None:
-        if args.push < 0 or not math.isfinite(args.push):
-            raise UserError(f"--push must be a non-negative force in newtons (a backward push), got {args.push}",
-                            hint="the push always acts backward; give its magnitude")
-        try:
-            pushes.append(Push(args.push, args.push_start, args.push_duration, args.push_period))
-        except ValueError as exc:
-            raise UserError(f"--push: {exc}") from None
-    weakness = parse_weakness(args.weakness)
     policy = None
     mode = "reflex"
     if args.policy:
-        from reflexdsl.agents import load_policy
-
-        policy = load_policy(args.policy)
+        policy = load_policy_for_user(args.policy)
         mode = {"residual": "residual", "direct": "direct", "dep": "direct"}.get(policy.mode)
         if mode is None:
             raise UserError(f"{args.policy}: a {policy.mode!r} policy cannot drive the walker", exit_code=1)
@@ -181,12 +200,19 @@ def run(args) -> int:
 
 
 def _make_env(args, mode, pushes, weakness, residual, record):
+    return make_walker_env(mode, args.topology, args.params, args.speed, args.duration, pushes, weakness, residual,
+                           args.noise, record=record, render=bool(args.video), swap_legs=args.swap)
+
+
+def make_walker_env(mode, topology, params, speed, duration, pushes, weakness, residual, noise, *, record=False,
+                    render=False, swap_legs=False):
+    """The walker env for `walk` and `evaluate`; a bad setting becomes a UserError."""
     from reflexdsl.envs import make
 
     try:
-        return make(mode, topology=args.topology, params=args.params, target_speed=args.speed,
-                    duration_s=args.duration, pushes=pushes, weakness=weakness, residual=residual,
-                    position_noise=args.noise[0], velocity_noise=args.noise[1], record=record,
-                    render_mode="rgb_array" if args.video else None, swap_legs=args.swap)
+        return make(mode, topology=topology, params=params, target_speed=speed,
+                    duration_s=duration, pushes=pushes, weakness=weakness, residual=residual,
+                    position_noise=noise[0], velocity_noise=noise[1], record=record,
+                    render_mode="rgb_array" if render else None, swap_legs=swap_legs)
     except ValueError as exc:  # reflexdsl.ReflexError is a UserError and passes through
         raise UserError(str(exc)) from None

@@ -175,3 +175,11 @@ def test_installed_command_prints_no_traceback(tmp_path):
         cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
     assert result.stderr.strip() == "error: --weakness: unknown muscle 'solues'\n  hint: did you mean 'soleus'?"
+
+
+def test_a_corrupt_policy_file_is_reported_not_raised(capsys, tmp_path):
+    broken = tmp_path / "policy.ckpt"
+    broken.write_bytes(b"half a checkpoint")
+    code, out, err = walk(capsys, TOPOLOGY, "--duration", "0.1", "--policy", str(broken))
+    assert code == 1 and "is not a reflexdsl checkpoint" in err and "Traceback" not in err
+    assert "survived" not in out

@@ -1,0 +1,141 @@
+"""`reflexdsl evaluate`: a trained residual policy against the nominal reflex controller (a = 0), episode by
+episode from the same initial states, scored by the same reward."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from reflexdsl.errors import UserError
+from reflexdsl.fileio import write_json_atomic
+
+from .walk import add_scenario_arguments, load_policy_for_user, make_walker_env, scenario_from_args
+
+EXAMPLES = """examples:
+  reflexdsl evaluate policies/residual_h0918_rs2_speed1.2/policy.ckpt
+  reflexdsl evaluate runs/residual --episodes 10 --noise 0.02 0.1 --json out/eval.json
+  reflexdsl evaluate runs/residual --noise 0 0 --episodes 1 --weakness soleus=0.83
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "evaluate", help="compare a residual policy with the nominal controller (a = 0) on the same starts",
+        description="Run a trained residual policy and the nominal reflex controller (a = 0) from the same "
+                    "initial states (seeds 0..N-1 unless --first-seed), scored by the residual-mode reward; print "
+                    "survival, mean speed, speed error and return per episode and on average.",
+        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("policy", help="a training run directory or checkpoint from `reflexdsl train --mode residual`")
+    p.add_argument("--params", help="parameter file (default: the one the policy was trained with)")
+    p.add_argument("--speed", type=float, help="target speed, m/s (default: the policy's)")
+    add_scenario_arguments(p)
+    p.add_argument("--episodes", type=int, default=5, help="episodes per controller (default 5)")
+    p.add_argument("--first-seed", type=int, default=0, help="seed of the first episode's initial state (default 0)")
+    p.add_argument("--noise", type=float, nargs=2, metavar=("POS", "VEL"), default=(0.01, 0.05),
+                   help="std of initial position (rad) and velocity (rad/s) noise (default 0.01 0.05, the "
+                        "training starts)")
+    p.add_argument("--swap", action="store_true", help="start every episode with the left leg in stance")
+    p.add_argument("--json", metavar="FILE", help="also write every episode and the summary as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    if args.episodes < 1:
+        raise UserError(f"--episodes must be at least 1, got {args.episodes}")
+    policy = load_policy_for_user(args.policy)
+    if policy.mode != "residual":
+        raise UserError(f"{args.policy}: a {policy.mode!r} policy has no nominal controller to compare with",
+                        hint="evaluate compares residual policies with a = 0; use `reflexdsl walk --policy`",
+                        exit_code=1)
+    config = policy.config
+    topology = config["topology"]
+    params = args.params or config["params"]
+    args.speed = config["speed"] if args.speed is None else args.speed
+    for label, path in (("topology", topology), ("parameter file", params)):
+        if path and not Path(path).exists():
+            raise UserError(f"{path}: the policy's {label} is not here", hint="run from the directory it was trained "
+                            "in, or give --params", exit_code=1)
+    pushes, weakness = scenario_from_args(args)
+    env = make_walker_env("residual", topology, params, args.speed, args.duration, pushes, weakness, None,
+                          args.noise, swap_legs=args.swap)
+    if env.action_space.shape != (policy.act_dim,):
+        raise UserError(f"{args.policy}: the policy gives {policy.act_dim} actions, the env expects "
+                        f"{env.action_space.shape[0]}", exit_code=1)
+    controllers = {"policy": policy.act, "nominal": lambda obs: np.zeros(policy.act_dim)}
+    episodes = []
+    try:
+        for e in range(args.episodes):
+            seed = args.first_seed + e
+            row = {"seed": seed}
+            for name, act in controllers.items():
+                row[name] = _episode(env, act, seed, args.speed)
+            episodes.append(row)
+    finally:
+        env.close()
+    summary = {name: _summarize([row[name] for row in episodes]) for name in controllers}
+    print(f"policy   {args.policy} (step {config['step']})")
+    print(f"walker   {topology}  params {params}  target {args.speed:.2f} m/s, {args.duration:g} s episodes, "
+          f"start noise {args.noise[0]:g} rad / {args.noise[1]:g} rad/s")
+    print(_table(episodes, summary))
+    if args.json:
+        write_json_atomic(args.json, {"policy": str(args.policy), "step": config["step"], "topology": topology,
+                                      "params": params, "speed": args.speed, "duration_s": args.duration,
+                                      "noise": list(args.noise), "swap": args.swap,
+                                      "pushes": [vars(p) for p in pushes] if pushes else [],
+                                      "weakness": weakness, "episodes": episodes, "summary": summary})
+        print(f"wrote    {args.json}")
+    return 0
+
+
+def _episode(env, act, seed: int, target: float) -> dict:
+    obs, info = env.reset(seed=seed)
+    x0 = info["distance"]
+    total = 0.0
+    terms: dict[str, float] = {}
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = env.step(act(obs))
+        total += float(reward)
+        for key, value in info.items():
+            if key.startswith("reward/"):
+                terms[key[len("reward/"):]] = terms.get(key[len("reward/"):], 0.0) + float(value)
+    survived = env.unwrapped.walker.time
+    speed = (info["distance"] - x0) / max(survived, 1e-9)
+    return {"survived_s": survived, "fell": bool(terminated), "speed": speed, "speed_error": abs(speed - target),
+            "return": total, "reward_terms": terms}
+
+
+def _summarize(rows: list[dict]) -> dict:
+    n = len(rows)
+    return {"episodes": n, "survived": sum(not r["fell"] for r in rows),
+            "survived_s": sum(r["survived_s"] for r in rows) / n,
+            "speed_error": sum(r["speed_error"] for r in rows) / n,
+            "return": sum(r["return"] for r in rows) / n}
+
+
+def _table(episodes: list[dict], summary: dict) -> str:
+    head = (f"{'seed':>5}  {'policy: survived':>16} {'speed':>6} {'|err|':>6} {'return':>8}   "
+            f"{'nominal: survived':>17} {'speed':>6} {'|err|':>6} {'return':>8}")
+    lines = [head]
+    for row in episodes:
+        p, n = row["policy"], row["nominal"]
+        lines.append(f"{row['seed']:>5}  {_cell(p, 16)}   {_cell(n, 17)}")
+    sp, sn = summary["policy"], summary["nominal"]
+    lines.append(f"{'mean':>5}  {_mean_cell(sp, 16)}   {_mean_cell(sn, 17)}")
+    better = [name for name, won in (("return", sp["return"] > sn["return"]),
+                                     ("speed error", sp["speed_error"] < sn["speed_error"]),
+                                     ("survival", sp["survived"] > sn["survived"])) if won]
+    lines.append(f"policy better on: {', '.join(better) if better else 'nothing'}")
+    return "\n".join(lines)
+
+
+def _cell(r: dict, width: int) -> str:
+    survived = f"{r['survived_s']:.2f} s" + (" fell" if r["fell"] else "")
+    return f"{survived:>{width}} {r['speed']:>6.3f} {r['speed_error']:>6.3f} {r['return']:>8.1f}"
+
+
+def _mean_cell(s: dict, width: int) -> str:
+    survived = f"{s['survived']}/{s['episodes']} ({s['survived_s']:.1f} s)"
+    return f"{survived:>{width}} {'':>6} {s['speed_error']:>6.3f} {s['return']:>8.1f}"

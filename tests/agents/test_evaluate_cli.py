@@ -1,0 +1,77 @@
+"""`reflexdsl evaluate`: a residual policy against a = 0 from the same starts, and the inputs a user gets wrong."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from reflexdsl.cli import main
+
+REPO = Path(__file__).resolve().parents[2]
+TOPOLOGY = str(REPO / "topologies" / "h0918_rs2.reflex")
+PARAMS = str(REPO / "topologies" / "h0918_rs2.speed1.2.params.json")
+QUICK = ["--topology", TOPOLOGY, "--params", PARAMS, "--eval-every", "0", "--no-tensorboard",
+         "--set", "mpo.hidden_sizes=32,32", "--set", "mpo.batch_size=32", "--set", "mpo.steps_before_batches=100",
+         "--set", "mpo.steps_between_batches=100", "--set", "mpo.batch_iterations=2", "--set", "mpo.replay_size=5000"]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """A residual run whose actor never learned (critic warm-up all along: a = 0 exactly) and a direct run."""
+    root = tmp_path_factory.mktemp("evaluate")
+    assert main(["train", "--mode", "residual", *QUICK, "--steps", "200", "--set", "mpo.actor_delay_steps=10000",
+                 "--out", str(root / "residual")]) == 0
+    assert main(["train", "--mode", "direct", *QUICK, "--steps", "40", "--out", str(root / "direct")]) == 0
+    return root
+
+
+def test_an_untrained_residual_policy_is_the_nominal_controller(runs, tmp_path, capsys):
+    """Its mean is exactly a = 0, so both columns agree to the last digit; the JSON holds every episode."""
+    out = tmp_path / "eval.json"
+    assert main(["evaluate", str(runs / "residual"), "--episodes", "2", "--duration", "1.5", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "policy better on: nothing" in text and "target 1.20 m/s" in text
+    report = json.loads(out.read_text())
+    assert [row["seed"] for row in report["episodes"]] == [0, 1]
+    for row in report["episodes"]:
+        assert row["policy"] == row["nominal"]
+        assert row["policy"]["survived_s"] == pytest.approx(1.5) and not row["policy"]["fell"]
+        assert 0.8 < row["policy"]["speed"] < 1.6 and row["policy"]["speed_error"] == pytest.approx(
+            abs(row["policy"]["speed"] - 1.2))
+        assert set(row["policy"]["reward_terms"]) >= {"speed", "muscle_count", "residual_change"}
+    assert report["summary"]["policy"] == report["summary"]["nominal"]
+    assert report["summary"]["policy"]["survived"] == 2 and report["noise"] == [0.01, 0.05]
+
+
+def test_evaluate_takes_the_walk_scenarios(runs, capsys):
+    assert main(["evaluate", str(runs / "residual"), "--episodes", "1", "--duration", "1", "--noise", "0", "0",
+                 "--weakness", "soleus=0.8", "--push", "50", "--push-start", "0.5", "--speed", "1.0"]) == 0
+    assert "target 1.00 m/s" in capsys.readouterr().out
+
+
+def fails(capsys, argv, code, *messages):
+    try:
+        got = main(argv)
+    except SystemExit as exc:
+        got = exc.code
+    err = capsys.readouterr().err
+    assert got == code, err
+    for message in messages:
+        assert message in err, err
+    assert "Traceback" not in err
+
+
+def test_bad_inputs(runs, tmp_path, capsys):
+    residual = str(runs / "residual")
+    fails(capsys, ["evaluate", str(tmp_path / "nope")], 1, "no such policy file or run directory")
+    fails(capsys, ["evaluate", str(runs / "direct")], 1, "'direct' policy has no nominal controller")
+    fails(capsys, ["evaluate", residual, "--episodes", "0"], 2, "--episodes must be at least 1")
+    fails(capsys, ["evaluate", residual, "--speed", "-1"], 2, "--speed must be a positive number")
+    fails(capsys, ["evaluate", residual, "--noise", "-1", "0"], 2, "--noise takes two standard deviations")
+    fails(capsys, ["evaluate", residual, "--weakness", "bicep=0.5"], 2, "unknown muscle 'bicep'")
+    fails(capsys, ["evaluate", residual, "--episodes", "lots"], 2, "invalid int value")
+    broken = tmp_path / "broken.ckpt"
+    broken.write_bytes(b"not a checkpoint")
+    fails(capsys, ["evaluate", str(broken)], 1, str(broken))
