@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         timers = summary["session"]["timers_s"]
         total = timers["total"]
         shares = {name: 100 * timers[name] / total for name in ("sim", "act", "update")}
-        rest = 100 - sum(shares.values())
+        rest = 100 - sum(shares.values())  # "overlap": the shares overlap, so this can go below 0
         # "overlap": upd% is the loop's wait for the background thread; ms/minibatch is the thread's own time
         update_wall = timers["update_background"] if schedule == "overlap" else timers["update"]
         per_batch = 1e3 * update_wall / max(summary["updates"], 1)

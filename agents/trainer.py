@@ -255,6 +255,7 @@ class Trainer:
                     counters.next_checkpoint_step = _next_multiple(counters.steps, options.checkpoint_every)
             if options.eval_every > 0 and self.last_eval.get("step") != counters.steps:
                 self.evaluate(logger, bar)
+            self._finish_group()  # the last background group belongs to this session's time
             self.timers.total = time.perf_counter() - start
             if counters.steps != self.logged_at[0]:
                 self._log_train(logger)

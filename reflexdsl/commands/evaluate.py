@@ -13,7 +13,7 @@ from .walk import add_scenario_arguments, load_policy_for_user, make_walker_env,
 
 EXAMPLES = """examples:
   reflexdsl evaluate policies/residual_h0918_rs2_speed1.2/policy.ckpt
-  reflexdsl evaluate runs/residual --episodes 10 --noise 0.02 0.1 --json out/eval.json
+  reflexdsl evaluate runs/residual --episodes 10 --noise 0.02 0.1 --legs random --json out/eval.json
   reflexdsl evaluate runs/residual --noise 0 0 --episodes 1 --weakness soleus=0.83
 """
 
@@ -22,7 +22,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "evaluate", help="compare a residual policy with the nominal controller (a = 0) on the same starts",
         description="Run a trained residual policy and the nominal reflex controller (a = 0) from the same "
-                    "initial states (seeds 0..N-1 unless --first-seed), scored by the residual-mode reward; print "
+                    "initial states (seeds 0..N-1 unless --first-seed; by default the starts it was trained on), scored by the residual-mode reward; print "
                     "survival, mean speed, speed error and return per episode and on average.",
         epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("policy", help="a training run directory or checkpoint from `reflexdsl train --mode residual`")
@@ -31,10 +31,12 @@ def register(subparsers) -> None:
     add_scenario_arguments(p)
     p.add_argument("--episodes", type=int, default=5, help="episodes per controller (default 5)")
     p.add_argument("--first-seed", type=int, default=0, help="seed of the first episode's initial state (default 0)")
-    p.add_argument("--noise", type=float, nargs=2, metavar=("POS", "VEL"), default=(0.01, 0.05),
-                   help="std of initial position (rad) and velocity (rad/s) noise (default 0.01 0.05, the "
-                        "training starts)")
-    p.add_argument("--swap", action="store_true", help="start every episode with the left leg in stance")
+    p.add_argument("--noise", type=float, nargs=2, metavar=("POS", "VEL"),
+                   help="std of initial position (rad) and velocity (rad/s) noise (default: the policy's training "
+                        "starts, else 0 0)")
+    p.add_argument("--legs", choices=("right", "left", "random"),
+                   help="leg in stance at the start: right, left, or drawn per episode from its seed (default: as "
+                        "in training, else right)")
     p.add_argument("--json", metavar="FILE", help="also write every episode and the summary as JSON")
     p.set_defaults(func=run)
 
@@ -53,13 +55,17 @@ def run(args) -> int:
     topology = config["topology"]
     params = args.params or config["params"]
     args.speed = config["speed"] if args.speed is None else args.speed
+    trained = config.get("env_kwargs") or {}
+    if args.noise is None:
+        args.noise = (float(trained.get("position_noise", 0.0)), float(trained.get("velocity_noise", 0.0)))
+    legs = args.legs or ("random" if trained.get("random_swap") else "right")
     for label, path in (("topology", topology), ("parameter file", params)):
         if path and not Path(path).exists():
             raise UserError(f"{path}: the policy's {label} is not here", hint="run from the directory it was trained "
                             "in, or give --params", exit_code=1)
     pushes, weakness = scenario_from_args(args)
     env = make_walker_env("residual", topology, params, args.speed, args.duration, pushes, weakness, None,
-                          args.noise, swap_legs=args.swap)
+                          args.noise, swap_legs=legs == "left", random_swap=legs == "random")
     if env.action_space.shape != (policy.act_dim,):
         raise UserError(f"{args.policy}: the policy gives {policy.act_dim} actions, the env expects "
                         f"{env.action_space.shape[0]}", exit_code=1)
@@ -77,12 +83,12 @@ def run(args) -> int:
     summary = {name: _summarize([row[name] for row in episodes]) for name in controllers}
     print(f"policy   {args.policy} (step {config['step']})")
     print(f"walker   {topology}  params {params}  target {args.speed:.2f} m/s, {args.duration:g} s episodes, "
-          f"start noise {args.noise[0]:g} rad / {args.noise[1]:g} rad/s")
+          f"start noise {args.noise[0]:g} rad / {args.noise[1]:g} rad/s, {legs} leg in stance")
     print(_table(episodes, summary))
     if args.json:
         write_json_atomic(args.json, {"policy": str(args.policy), "step": config["step"], "topology": topology,
                                       "params": params, "speed": args.speed, "duration_s": args.duration,
-                                      "noise": list(args.noise), "swap": args.swap,
+                                      "noise": list(args.noise), "legs": legs,
                                       "pushes": [vars(p) for p in pushes] if pushes else [],
                                       "weakness": weakness, "episodes": episodes, "summary": summary})
         print(f"wrote    {args.json}")

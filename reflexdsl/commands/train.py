@@ -44,14 +44,15 @@ def register(subparsers) -> None:
                              "random_swap=true); repeatable")
     parser.add_argument("--steps", type=_count, required=True, metavar="N",
                         help="total env steps (transitions over all envs), e.g. 2e6")
-    parser.add_argument("--envs", type=_positive, metavar="K", help="parallel envs, one batched policy (default 4 for the walker, 1 for --env-id)")
+    parser.add_argument("--envs", type=_positive, metavar="K", help="parallel envs, one batched policy (default 8 for the walker, 1 for --env-id)")
     parser.add_argument("--vector", choices=("auto", "sync", "async"),
                         help="how the K envs step: in this process (sync) or in worker processes (async); "
-                             "auto = async for the walker with K >= 2 (default auto)")
+                             "auto = async for the walker with K >= 2 unless --schedule overlap (default auto)")
     parser.add_argument("--schedule", choices=("rounds", "spread", "overlap"),
                         help="MPO updates in rounds of batch_iterations every steps_between_batches steps (the "
-                             "reference; default), spread one at a time while async envs step, or each round in "
-                             "a background thread while the envs step with the previous round's actor (same count)")
+                             "reference; default for --env-id), spread one at a time while async envs step, or each "
+                             "round in a background thread while the envs step with the previous round's actor (same "
+                             "count; default for the walker)")
     parser.add_argument("--seed", type=int, metavar="S", help="seed for networks, sampling and envs (default 0)")
     parser.add_argument("--eval-every", type=_count0, metavar="N", help="steps between evaluations (0: never)")
     parser.add_argument("--eval-episodes", type=_positive, metavar="N", help="episodes per evaluation (default 3)")
@@ -103,9 +104,11 @@ def _fresh(args, out: Path):
     hparams = HyperParameters.for_mode(spec.mode)
     _apply_overrides(hparams, args.overrides)
     walker = spec.mode != "gym"
-    n_envs = args.envs or (4 if walker else 1)  # 4 walker envs in worker processes: docs/PERFORMANCE.md
-    vectorization = _vectorization(args.vector or "auto", walker, n_envs)
-    schedule = args.schedule or "rounds"  # spread measured no faster on the shared machine (PERFORMANCE.md)
+    # the walker's defaults are the fastest measured on 2 cores (docs/PERFORMANCE.md): 8 envs stepped in this
+    # process while a background thread runs the updates
+    n_envs = args.envs or (8 if walker else 1)
+    schedule = args.schedule or ("overlap" if walker else "rounds")
+    vectorization = _vectorization(args.vector or "auto", walker, n_envs, schedule)
     options = RunOptions(
         steps=args.steps, n_envs=n_envs, seed=0 if args.seed is None else args.seed,
         vectorization=vectorization, schedule=schedule,
@@ -267,10 +270,12 @@ def _apply_overrides(hparams, overrides: list[str]) -> None:
         raise UserError(f"--set: {exc}") from None
 
 
-def _vectorization(choice: str, walker: bool, n_envs: int) -> str:
+def _vectorization(choice: str, walker: bool, n_envs: int, schedule: str) -> str:
+    """auto: worker processes for the walker when the loop would otherwise wait for updates ("rounds",
+    "spread"); with "overlap" the envs step here while the updates run in a thread, which measured faster."""
     if choice != "auto":
         return choice
-    return "async" if walker and n_envs >= 2 else "sync"
+    return "async" if walker and n_envs >= 2 and schedule != "overlap" else "sync"
 
 
 def _default(value, fallback):

@@ -205,7 +205,7 @@ def _make_env(args, mode, pushes, weakness, residual, record):
 
 
 def make_walker_env(mode, topology, params, speed, duration, pushes, weakness, residual, noise, *, record=False,
-                    render=False, swap_legs=False):
+                    render=False, swap_legs=False, random_swap=False):
     """The walker env for `walk` and `evaluate`; a bad setting becomes a UserError."""
     from reflexdsl.envs import make
 
@@ -213,6 +213,6 @@ def make_walker_env(mode, topology, params, speed, duration, pushes, weakness, r
         return make(mode, topology=topology, params=params, target_speed=speed,
                     duration_s=duration, pushes=pushes, weakness=weakness, residual=residual,
                     position_noise=noise[0], velocity_noise=noise[1], record=record,
-                    render_mode="rgb_array" if render else None, swap_legs=swap_legs)
+                    render_mode="rgb_array" if render else None, swap_legs=swap_legs, random_swap=random_swap)
     except ValueError as exc:  # reflexdsl.ReflexError is a UserError and passes through
         raise UserError(str(exc)) from None

@@ -22,13 +22,15 @@ def runs(tmp_path_factory):
     """A residual run whose actor never learned (critic warm-up all along: a = 0 exactly) and a direct run."""
     root = tmp_path_factory.mktemp("evaluate")
     assert main(["train", "--mode", "residual", *QUICK, "--steps", "200", "--set", "mpo.actor_delay_steps=10000",
-                 "--out", str(root / "residual")]) == 0
+                 "--env-kwarg", "position_noise=0.01", "--env-kwarg", "velocity_noise=0.05",
+                 "--env-kwarg", "random_swap=true", "--out", str(root / "residual")]) == 0
     assert main(["train", "--mode", "direct", *QUICK, "--steps", "40", "--out", str(root / "direct")]) == 0
     return root
 
 
 def test_an_untrained_residual_policy_is_the_nominal_controller(runs, tmp_path, capsys):
-    """Its mean is exactly a = 0, so both columns agree to the last digit; the JSON holds every episode."""
+    """Its mean is exactly a = 0, so both columns agree to the last digit; the JSON holds every episode; the
+    starts are the training's (noise, random leg) unless overridden."""
     out = tmp_path / "eval.json"
     assert main(["evaluate", str(runs / "residual"), "--episodes", "2", "--duration", "1.5", "--json", str(out)]) == 0
     text = capsys.readouterr().out
@@ -43,12 +45,15 @@ def test_an_untrained_residual_policy_is_the_nominal_controller(runs, tmp_path, 
         assert set(row["policy"]["reward_terms"]) >= {"speed", "muscle_count", "residual_change"}
     assert report["summary"]["policy"] == report["summary"]["nominal"]
     assert report["summary"]["policy"]["survived"] == 2 and report["noise"] == [0.01, 0.05]
+    assert report["legs"] == "random" and "random leg in stance" in text
 
 
 def test_evaluate_takes_the_walk_scenarios(runs, capsys):
     assert main(["evaluate", str(runs / "residual"), "--episodes", "1", "--duration", "1", "--noise", "0", "0",
-                 "--weakness", "soleus=0.8", "--push", "50", "--push-start", "0.5", "--speed", "1.0"]) == 0
-    assert "target 1.00 m/s" in capsys.readouterr().out
+                 "--weakness", "soleus=0.8", "--push", "50", "--push-start", "0.5", "--speed", "1.0",
+                 "--legs", "left"]) == 0
+    text = capsys.readouterr().out
+    assert "target 1.00 m/s" in text and "start noise 0 rad / 0 rad/s, left leg" in text
 
 
 def fails(capsys, argv, code, *messages):
@@ -72,6 +77,7 @@ def test_bad_inputs(runs, tmp_path, capsys):
     fails(capsys, ["evaluate", residual, "--noise", "-1", "0"], 2, "--noise takes two standard deviations")
     fails(capsys, ["evaluate", residual, "--weakness", "bicep=0.5"], 2, "unknown muscle 'bicep'")
     fails(capsys, ["evaluate", residual, "--episodes", "lots"], 2, "invalid int value")
+    fails(capsys, ["evaluate", residual, "--legs", "both"], 2, "invalid choice: 'both'")
     broken = tmp_path / "broken.ckpt"
     broken.write_bytes(b"not a checkpoint")
     fails(capsys, ["evaluate", str(broken)], 1, str(broken))
