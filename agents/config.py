@@ -19,6 +19,10 @@ class MPOConfig:
     max_std: float = 1.0
     init_mean_scale: float = 1.0  # scale of the actor's mean head at init (residual mode: 0, start exactly at a = 0)
     init_std: float | None = None  # initial action std (None: whatever softplus of the random head gives)
+    # temporally correlated exploration (ours; 0 = the reference's independent samples): each env's training
+    # noise follows z <- rho z + sqrt(1 - rho^2) eps, so every action is still a sample of the policy's
+    # Gaussian but deviations persist for ~1/(1 - rho) steps; z is redrawn at each episode start
+    exploration_correlation: float = 0.0
     # observation normalizer: running mean/std, std floored; applied to actor AND critic inputs
     # (the reference normalizes only the critic, by accident of a positional argument; see docs/TRAINING.md)
     normalize_actor: bool = True
@@ -124,6 +128,8 @@ class HyperParameters:
                              "must be >= 0")
         if mpo.max_std < mpo.min_std:
             raise ValueError("mpo.max_std must be >= mpo.min_std")
+        if not 0 <= mpo.exploration_correlation < 1:
+            raise ValueError(f"mpo.exploration_correlation must lie in [0, 1), got {mpo.exploration_correlation}")
         if not 0 <= dep.intervention_proba <= 1:
             raise ValueError(f"dep.intervention_proba must lie in [0, 1], got {dep.intervention_proba}")
         if dep.buffer_size < dep.tau + dep.time_dist + 1:

@@ -104,14 +104,17 @@ class MPO:
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, deterministic: bool = False, actor: nn.Module | None = None,
-            generator: torch.Generator | None = None) -> np.ndarray:
+            generator: torch.Generator | None = None, noise: np.ndarray | None = None) -> np.ndarray:
         """Actions in the policy's space [-1, 1]^k (samples may leave it) for a batch of observations.
         `actor`/`generator` replace the agent's own (the "overlap" schedule acts with a snapshot of the
-        actor and its own generator while a background thread updates the agent)."""
+        actor and its own generator while a background thread updates the agent); `noise` (standard
+        normal, shaped like the actions) replaces the generator's draw (correlated exploration)."""
         obs_t = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
         mean, std = (actor or self.actor)(self.actor_input(obs_t))
         if deterministic:
             return mean.numpy()
+        if noise is not None:
+            return (mean + std * torch.as_tensor(noise, dtype=torch.float32)).numpy()
         noise = torch.randn(mean.shape, generator=generator or self.generator)
         return (mean + std * noise).numpy()
 

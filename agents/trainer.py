@@ -165,6 +165,9 @@ class Trainer:
         self._group: threading.Thread | None = None
         self._group_result: tuple | None = None
         self._group_error: BaseException | None = None
+        # correlated exploration (mpo.exploration_correlation > 0): each env's standard-normal noise state
+        self.noise_rng = np.random.default_rng([options.seed, 2])
+        self.noise: np.ndarray | None = None
         # CPU seconds of this thread: with "overlap" the process clock would also count the learner thread
         self._cpu_clock = time.thread_time if self.overlap else time.process_time
 
@@ -187,6 +190,7 @@ class Trainer:
                 **self.switch.state_dict(), "rng": self.switch.rng.bit_generator.state},
             "replay": self.replay.state_dict() if self.options.save_replay else None,
             "acting_generator": None if self.acting_generator is None else self.acting_generator.get_state(),
+            "noise": {"rng": self.noise_rng.bit_generator.state, "state": self.noise},
         }
 
     def restore(self, payload: dict[str, Any]) -> None:
@@ -194,6 +198,8 @@ class Trainer:
         self.agent.load_state_dict(payload["agent"])
         self.counters = Counters(**payload["counters"])
         self.rng.bit_generator.state = payload["rng"]
+        if payload.get("noise") is not None:  # the envs start new episodes, so the noise starts afresh
+            self.noise_rng.bit_generator.state = payload["noise"]["rng"]
         if self.overlap:
             self.acting_actor.load_state_dict(self.agent.actor.state_dict())
             if payload.get("acting_generator") is not None:
@@ -296,6 +302,8 @@ class Trainer:
         t2 = time.perf_counter()
         c2 = self._cpu_clock()
         ended = terminated | truncated
+        if self.noise is not None and np.any(ended):  # a new episode draws its own noise
+            self.noise[ended] = self.noise_rng.standard_normal((int(ended.sum()), self.act_dim))
         true_next = next_obs
         if "_final_obs" in info and np.any(info["_final_obs"]):
             true_next = next_obs.copy()
@@ -332,9 +340,20 @@ class Trainer:
         return self._policy_actions(obs)
 
     def _policy_actions(self, obs: np.ndarray) -> np.ndarray:
-        if self.overlap:
-            return self.agent.act(obs, actor=self.acting_actor, generator=self.acting_generator)
-        return self.agent.act(obs)
+        actor = self.acting_actor if self.overlap else None
+        generator = self.acting_generator if self.overlap else None
+        return self.agent.act(obs, actor=actor, generator=generator, noise=self._exploration_noise(len(obs)))
+
+    def _exploration_noise(self, n_envs: int) -> np.ndarray | None:
+        """None (the agent draws independent noise), or the next state of each env's correlated noise."""
+        rho = self.hparams.mpo.exploration_correlation
+        if rho == 0:
+            return None
+        if self.noise is None:
+            self.noise = self.noise_rng.standard_normal((n_envs, self.act_dim))
+        else:
+            self.noise = rho * self.noise + math.sqrt(1 - rho * rho) * self.noise_rng.standard_normal(self.noise.shape)
+        return self.noise
 
     def _learning(self) -> bool:
         return (self.counters.steps >= self.counters.updates_from_step

@@ -320,3 +320,37 @@ def test_load_policy_reports_bad_paths(tmp_path):
     (tmp_path / "x.ckpt").write_text("hello")
     with pytest.raises(CheckpointError, match="not a reflexdsl checkpoint"):
         load_policy(tmp_path / "x.ckpt")
+
+
+def test_correlated_exploration_keeps_the_policy_marginal_and_persists():
+    """z <- rho z + sqrt(1 - rho^2) eps: unit variance in every step, lag-1 correlation rho; rho = 0 hands
+    the draw back to the agent (the reference's independent samples)."""
+    from types import SimpleNamespace
+
+    from reflexdsl.agents.config import HyperParameters
+    from reflexdsl.agents.trainer import Trainer
+
+    hparams = HyperParameters()
+    hparams.mpo.exploration_correlation = 0.9
+    state = SimpleNamespace(hparams=hparams, noise=None, noise_rng=np.random.default_rng(0), act_dim=3)
+    draws = np.array([Trainer._exploration_noise(state, 2) for _ in range(20000)])  # (T, envs, act)
+    assert draws.shape == (20000, 2, 3)
+    assert np.allclose(draws.std(axis=0), 1.0, atol=0.1)
+    lag1 = np.mean(draws[1:] * draws[:-1]) / np.mean(draws**2)
+    assert lag1 == pytest.approx(0.9, abs=0.02)
+    hparams.mpo.exploration_correlation = 0.0
+    assert Trainer._exploration_noise(state, 2) is None
+
+
+def test_correlated_exploration_trains_and_resumes(tmp_path):
+    out = tmp_path / "run"
+    assert main(["train", *QUICK, "--steps", "300", "--eval-every", "0", "--checkpoint-every", "150",
+                 "--set", "mpo.exploration_correlation=0.95", "--out", str(out)]) == 0
+    payload = load_checkpoint(list_checkpoints(out)[-1][1])
+    assert payload["noise"]["state"].shape == (1, 1)
+    assert main(["train", "--steps", "400", "--resume", "--out", str(out)]) == 0
+
+
+def test_bad_exploration_correlation_is_refused(capsys):
+    fails(capsys, ["train", *QUICK, "--steps", "300", "--set", "mpo.exploration_correlation=1", "--out", "x"], 2,
+          "mpo.exploration_correlation must lie in [0, 1)")
