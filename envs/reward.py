@@ -32,6 +32,9 @@ class RewardWeights:
     grf_threshold_bw: float = 1.2  # c_grf = [L_c − 1.2]_+
     activation_threshold: float = 0.15  # c_m counts muscles with activation above this
     target_pitch: float = -0.105  # θ* (rad): the controller's trunk target, about 6° forward lean
+    # k in r_v = exp(−k (v − v*)²) (s²/m²). The paper's k is 1, which makes r_v very flat: 0.1 m/s too slow
+    # costs 1 % of it. A larger k is a documented training choice (docs/TRAINING.md), not the paper's reward
+    speed_sharpness: float = 1.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -45,9 +48,9 @@ class RewardWeights:
         return cls(**{k: float(v) for k, v in values.items()})
 
 
-def speed_reward(vx: float, target: float) -> float:
-    """r_v = exp(−(v − v*)²) below the target, 1 at or above it."""
-    return 1.0 if vx >= target else math.exp(-((vx - target) ** 2))
+def speed_reward(vx: float, target: float, sharpness: float = 1.0) -> float:
+    """r_v = exp(−k (v − v*)²) below the target, 1 at or above it (the paper: k = 1)."""
+    return 1.0 if vx >= target else math.exp(-sharpness * (vx - target) ** 2)
 
 
 def reward_terms(w: RewardWeights, *, vx: float, target_speed: float, contact_load: float,
@@ -57,7 +60,7 @@ def reward_terms(w: RewardWeights, *, vx: float, target_speed: float, contact_lo
     """Each term already multiplied by its signed coefficient; the reward is their sum."""
     n = excitation.shape[0]
     terms = {
-        "speed": w.speed * speed_reward(vx, target_speed),
+        "speed": w.speed * speed_reward(vx, target_speed, w.speed_sharpness),
         "grf": -w.grf * max(0.0, contact_load - w.grf_threshold_bw),
         "excitation_change": -w.excitation_change * float(np.sum((excitation - prev_excitation) ** 2)) / n,
         "muscle_count": -w.muscle_count * float(np.count_nonzero(activation > w.activation_threshold)) / action_dim,

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from envs_support import FALL_TIME_S, PARAMS, TOPOLOGY, make_env, rollout, zero_action
 from gymnasium.utils.env_checker import check_env
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from reflexdsl.envs import ENV_IDS
 from reflexdsl.envs.env import MODES, OBS_DIM, OBS_LAYOUT
 from reflexdsl.envs.model import COORDINATES, MUSCLES
-from reflexdsl.envs.reward import TERMS, RewardWeights
+from reflexdsl.envs.reward import TERMS, RewardWeights, speed_reward
 from reflexdsl.envs.walker import Push
 
 # The observation is unbounded by design (force and velocity sensors have no hard range); the checker warns.
@@ -382,3 +382,11 @@ def test_weakness_does_not_leak_into_other_envs():
     np.testing.assert_allclose(h.muscle_force_scale(), h.nominal_force, rtol=1e-12)
     assert h.model.actuator_gainprm[h.model.actuator("vasti_r").id, 2] == pytest.approx(
         h.nominal_force[MUSCLES.index("vasti_r")] * math.cos(h.muscles.pennation_angle[MUSCLES.index("vasti_r")]))
+
+
+@settings(max_examples=50, deadline=None)
+@given(vx=st.floats(-1, 3), target=st.floats(0.5, 1.5), k=st.floats(0.1, 100))
+def test_speed_reward_is_the_papers_below_target_and_one_above(vx, target, k):
+    assert speed_reward(vx, target) == (1.0 if vx >= target else pytest.approx(math.exp(-((vx - target) ** 2))))
+    sharp = speed_reward(vx, target, k)
+    assert sharp == (1.0 if vx >= target else pytest.approx(math.exp(-k * (vx - target) ** 2)))
