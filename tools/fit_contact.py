@@ -45,7 +45,8 @@ def hertz_drop(k: float = 408248.0, c: float = 1.0, dt: float = 1e-5) -> tuple[f
 
 
 if __name__ == "__main__":
-    print("Hertz:            rest %.4f m  max %.4f m  peak %.2f BW" % hertz_drop())
+    rest, deepest, peak = hertz_drop()
+    print(f"Hertz:            rest {rest:.4f} m  max {deepest:.4f} m  peak {peak:.2f} BW")
     for solref, solimp in [("0.02 1", "0.9 0.95 0.001 0.5 2"), ("0.02 1", "0.2 0.95 0.03 0.5 2"),
                            ("0.03 1", "0.2 0.95 0.03 0.5 2"), ("0.035 1", "0.2 0.95 0.025 0.5 2")]:
         print(f"{solref:8s} {solimp:22s} rest %.4f m  max %.4f m  peak %.2f BW" % mujoco_drop(solref, solimp))

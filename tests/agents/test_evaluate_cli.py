@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+from agents_support import fails
 
 from reflexdsl.cli import main
 
@@ -54,18 +55,6 @@ def test_evaluate_takes_the_walk_scenarios(runs, capsys):
                  "--legs", "left"]) == 0
     text = capsys.readouterr().out
     assert "target 1.00 m/s" in text and "start noise 0 rad / 0 rad/s, left leg" in text
-
-
-def fails(capsys, argv, code, *messages):
-    try:
-        got = main(argv)
-    except SystemExit as exc:
-        got = exc.code
-    err = capsys.readouterr().err
-    assert got == code, err
-    for message in messages:
-        assert message in err, err
-    assert "Traceback" not in err
 
 
 def test_bad_inputs(runs, tmp_path, capsys):

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from agents_support import fails
 from reflexdsl.agents.checkpoint import list_checkpoints, load_checkpoint
 
 from reflexdsl.cli import main
@@ -29,20 +30,6 @@ QUICK = ["--env-id", "Pendulum-v1", "--eval-episodes", "1", "--no-tensorboard",
 def rows(path: Path) -> list[dict[str, str]]:
     with path.open(newline="") as handle:
         return list(csv.DictReader(handle))
-
-
-def fails(capsys, argv, code, *messages):
-    """Run the CLI expecting a user error: exit code and message, never a traceback."""
-    try:
-        got = main(argv)
-    except SystemExit as exc:  # argparse's own usage errors
-        got = exc.code
-    err = capsys.readouterr().err
-    assert got == code, err
-    for message in messages:
-        assert message in err, err
-    assert "Traceback" not in err
-    return err
 
 
 @pytest.mark.parametrize("argv, code, messages", [
