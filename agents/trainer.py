@@ -257,8 +257,9 @@ class Trainer:
                     self.timers.total = time.perf_counter() - start
                     self._log_train(logger)
                 if options.checkpoint_every > 0 and counters.steps >= counters.next_checkpoint_step:
-                    self.save_checkpoint()
+                    # advanced first, so that a run resumed from this checkpoint does not write it again
                     counters.next_checkpoint_step = _next_multiple(counters.steps, options.checkpoint_every)
+                    self.save_checkpoint()
             if options.eval_every > 0 and self.last_eval.get("step") != counters.steps:
                 self.evaluate(logger, bar)
             self._finish_group()  # the last background group belongs to this session's time

@@ -22,8 +22,8 @@ DEFAULT_TOPOLOGY = "topologies/h0918_rs2.reflex"
 WALKER_MODES = ("residual", "direct", "dep")
 
 # run options that may differ when a run is resumed; everything else must match the saved run
-RESUMABLE_OPTIONS = ("eval_every", "eval_episodes", "checkpoint_every", "log_every", "save_replay",
-                     "progress", "tensorboard")
+RESUMABLE_OPTIONS = ("eval_every", "eval_episodes", "checkpoint_every", "keep_checkpoints", "log_every",
+                     "save_replay", "progress", "tensorboard")
 
 
 def register(subparsers) -> None:
@@ -58,6 +58,9 @@ def register(subparsers) -> None:
     parser.add_argument("--eval-episodes", type=_positive, metavar="N", help="episodes per evaluation (default 3)")
     parser.add_argument("--checkpoint-every", type=_count, metavar="N", help="steps between checkpoints "
                         "(default 25000; a killed run loses at most this many steps)")
+    parser.add_argument("--keep-checkpoints", type=_count0, metavar="N",
+                        help="how many of the newest checkpoints to keep (default 2; 0 keeps all, e.g. to choose "
+                             "one later with `reflexdsl evaluate`)")
     parser.add_argument("--log-every", type=_count, metavar="N", help="steps between train.csv rows")
     parser.add_argument("--save-replay", action="store_true", default=None,
                         help="also checkpoint the replay buffer (large; lets --resume keep learning at once)")
@@ -115,6 +118,7 @@ def _fresh(args, out: Path):
         eval_every=_default(args.eval_every, 50_000 if walker else 5_000),
         eval_episodes=_default(args.eval_episodes, 3),
         checkpoint_every=_default(args.checkpoint_every, 25_000),
+        keep_checkpoints=_default(args.keep_checkpoints, 2),
         log_every=_default(args.log_every, 5_000 if walker else 1_000),
         save_replay=bool(args.save_replay), progress=args.progress,
         tensorboard=_default(args.tensorboard, True))

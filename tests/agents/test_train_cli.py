@@ -341,3 +341,17 @@ def test_correlated_exploration_trains_and_resumes(tmp_path):
 def test_bad_exploration_correlation_is_refused(capsys):
     fails(capsys, ["train", *QUICK, "--steps", "300", "--set", "mpo.exploration_correlation=1", "--out", "x"], 2,
           "mpo.exploration_correlation must lie in [0, 1)")
+
+
+def test_keep_checkpoints_zero_keeps_every_checkpoint(tmp_path):
+    out = tmp_path / "run"
+    assert main(["train", *QUICK, "--steps", "400", "--eval-every", "0", "--checkpoint-every", "100",
+                 "--keep-checkpoints", "0", "--out", str(out)]) == 0
+    assert [step for step, _ in list_checkpoints(out)] == [100, 200, 300, 400]
+    assert main(["train", "--steps", "500", "--resume", "--keep-checkpoints", "2", "--out", str(out)]) == 0
+    assert [step for step, _ in list_checkpoints(out)] == [400, 500]
+
+
+def test_negative_keep_checkpoints_is_refused(capsys):
+    fails(capsys, ["train", *QUICK, "--steps", "300", "--keep-checkpoints", "-1", "--out", "x"], 2,
+          "must be zero or a positive whole number")
