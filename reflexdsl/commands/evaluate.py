@@ -42,8 +42,6 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    import numpy as np
-
     if args.episodes < 1:
         raise UserError(f"--episodes must be at least 1, got {args.episodes}")
     policy = load_policy_for_user(args.policy)
@@ -69,18 +67,11 @@ def run(args) -> int:
     if env.action_space.shape != (policy.act_dim,):
         raise UserError(f"{args.policy}: the policy gives {policy.act_dim} actions, the env expects "
                         f"{env.action_space.shape[0]}", exit_code=1)
-    controllers = {"policy": policy.act, "nominal": lambda obs: np.zeros(policy.act_dim)}
-    episodes = []
     try:
-        for e in range(args.episodes):
-            seed = args.first_seed + e
-            row = {"seed": seed}
-            for name, act in controllers.items():
-                row[name] = _episode(env, act, seed, args.speed)
-            episodes.append(row)
+        episodes, summary = compare_with_nominal(policy, env, range(args.first_seed, args.first_seed + args.episodes),
+                                                 args.speed)
     finally:
         env.close()
-    summary = {name: _summarize([row[name] for row in episodes]) for name in controllers}
     print(f"policy   {args.policy} (step {config['step']})")
     print(f"walker   {topology}  params {params}  target {args.speed:.2f} m/s, {args.duration:g} s episodes, "
           f"start noise {args.noise[0]:g} rad / {args.noise[1]:g} rad/s, {legs} leg in stance")
@@ -93,6 +84,18 @@ def run(args) -> int:
                                       "weakness": weakness, "episodes": episodes, "summary": summary})
         print(f"wrote    {args.json}")
     return 0
+
+
+def compare_with_nominal(policy, env, seeds, target: float) -> tuple[list[dict], dict]:
+    """Each seed's episode with the policy's deterministic action and with a = 0, on the same residual env:
+    (episodes [{"seed", "policy": {...}, "nominal": {...}}], summary {"policy": {...}, "nominal": {...}})."""
+    import numpy as np
+
+    controllers = {"policy": policy.act, "nominal": lambda obs: np.zeros(policy.act_dim)}
+    episodes = []
+    for seed in seeds:
+        episodes.append({"seed": seed, **{name: _episode(env, act, seed, target) for name, act in controllers.items()}})
+    return episodes, {name: _summarize([row[name] for row in episodes]) for name in controllers}
 
 
 def _episode(env, act, seed: int, target: float) -> dict:

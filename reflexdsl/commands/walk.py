@@ -77,7 +77,11 @@ def scenario_from_args(args) -> tuple[list, dict[str, float]]:
 
 
 def load_policy_for_user(path: str):
-    """`load_policy`, with a missing, corrupt or foreign file reported as a UserError (exit code 1)."""
+    """`load_policy`, with a missing, corrupt or foreign file reported as a UserError (exit code 1). Acting is
+    one small forward pass per step: one torch thread, idle OpenMP threads asleep (agents/threads.py)."""
+    from reflexdsl.agents.threads import setup_torch_threads
+
+    setup_torch_threads(1)
     from reflexdsl.agents import load_policy
     from reflexdsl.agents.checkpoint import CheckpointError
 
