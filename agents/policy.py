@@ -59,14 +59,19 @@ class Policy:
         return actions[0] if single else actions
 
 
+SHIPPED_POLICY = "policy.ckpt"  # the checkpoint of a shipped policy folder (policies/NAME/policy.ckpt)
+
+
 def resolve_checkpoint(path: str | Path) -> Path:
-    """A checkpoint file, or a run folder's newest checkpoint."""
+    """A checkpoint file, a run folder's newest checkpoint, or a shipped policy folder's policy.ckpt."""
     path = Path(path)
     if path.is_dir():
         found = list_checkpoints(path)
-        if not found:
-            raise CheckpointError(f"no checkpoint in {path / 'checkpoints'}")
-        return found[-1][1]
+        if found:
+            return found[-1][1]
+        if (path / SHIPPED_POLICY).is_file():
+            return path / SHIPPED_POLICY
+        raise CheckpointError(f"no checkpoint in {path / 'checkpoints'} and no {SHIPPED_POLICY} in {path}")
     if not path.exists():
         raise CheckpointError(f"no such policy file or run folder: {path}")
     return path

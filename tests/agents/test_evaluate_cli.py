@@ -70,3 +70,14 @@ def test_bad_inputs(runs, tmp_path, capsys):
     broken = tmp_path / "broken.ckpt"
     broken.write_bytes(b"not a checkpoint")
     fails(capsys, ["evaluate", str(broken)], 1, str(broken))
+
+
+def test_the_shipped_policy_folder_loads_and_walks(capsys):
+    """policies/residual_h0918_rs2_speed1.2 (a folder holding policy.ckpt) is accepted wherever a run folder is."""
+    from reflexdsl.agents import load_policy
+
+    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2"
+    policy = load_policy(shipped)
+    assert policy.mode == "residual" and policy.act_dim == 4 and policy.source.name == "policy.ckpt"
+    assert main(["walk", TOPOLOGY, "--params", PARAMS, "--duration", "1", "--policy", str(shipped)]) == 0
+    assert "(residual)" in capsys.readouterr().out
