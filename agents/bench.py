@@ -21,8 +21,6 @@ from pathlib import Path
 DEFAULT_TOPOLOGY = "topologies/h0918_rs2.reflex"
 
 
-SCHEDULES = ("rounds", "spread", "overlap")
-
 def register_bench(subparsers) -> None:
     parser = subparsers.add_parser("train", help="training throughput: env steps/s and sim vs update time",
                                    description=__doc__.splitlines()[0])
@@ -50,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     setup_torch_threads(1)
     import torch
 
-    from .config import HyperParameters
+    from .config import SCHEDULES, HyperParameters
     from .environments import EnvSpec
     from .trainer import RunOptions, Trainer
 

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from reflexdsl.errors import UserError
 from reflexdsl.fileio import atomic_write
 
 MAGIC = b"reflexdsl-checkpoint 1\n"
@@ -30,8 +31,12 @@ NAME = re.compile(r"^step_(\d+)\.ckpt$")
 NDARRAY = "__ndarray__"
 
 
-class CheckpointError(Exception):
-    """A checkpoint file that is missing, truncated, altered or not a checkpoint at all."""
+class CheckpointError(UserError):
+    """A checkpoint file that is missing, truncated, altered or not a checkpoint at all: a bad input file, so
+    the CLI reports it like any other (exit code 1)."""
+
+    def __init__(self, message: str, hint: str | None = None):
+        super().__init__(message, hint=hint, exit_code=1)
 
 
 def checkpoint_dir(run_dir: Path) -> Path:

@@ -10,6 +10,10 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+# how the minibatch updates interleave with the env steps (agents/trainer.py's docstring); a run option, kept
+# here because this module loads without torch (the CLI builds its --schedule choices from it)
+SCHEDULES = ("rounds", "spread", "overlap")
+
 
 @dataclass
 class MPOConfig:

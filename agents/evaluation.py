@@ -12,41 +12,51 @@ import gymnasium as gym
 import numpy as np
 
 
+def run_episode(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], seed: int,
+                max_steps: int | None = None) -> dict:
+    """One episode from `reset(seed=seed)`: its return, length, whether it fell (terminated), the mean of
+    info["speed"] per step (None if the env does not report it), the sum of each info["reward/<term>"], and
+    the info dicts of the reset and of the last step."""
+    obs, reset_info = env.reset(seed=seed)
+    info = reset_info
+    total, length, speed_sum, speed_count = 0.0, 0, 0.0, 0
+    terms: dict[str, float] = {}
+    terminated = False
+    while True:
+        obs, reward, terminated, truncated, info = env.step(act(obs))
+        total += float(reward)
+        length += 1
+        if "speed" in info:
+            speed_sum += float(info["speed"])
+            speed_count += 1
+        for key, value in info.items():
+            if key.startswith("reward/"):
+                terms[key] = terms.get(key, 0.0) + float(value)
+        if terminated or truncated or (max_steps is not None and length >= max_steps):
+            break
+    return {"return": total, "length": length, "fell": bool(terminated),
+            "speed": speed_sum / speed_count if speed_count else None, "terms": terms,
+            "reset_info": reset_info, "info": info}
+
+
 def run_episodes(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int,
                  step_s: float | None = None, max_steps: int | None = None) -> dict[str, float]:
     """Mean over episodes of return, length, fall fraction, and, where known, survival time (s), speed
     (mean of info["speed"] per step) and per-term reward sums (info["reward/<term>"])."""
-    returns, lengths, falls, speeds = [], [], [], []
-    term_sums: dict[str, list[float]] = {}
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        total, length, speed_sum, speed_count = 0.0, 0, 0.0, 0
-        terms: dict[str, float] = {}
-        while True:
-            obs, reward, terminated, truncated, info = env.step(act(obs))
-            total += float(reward)
-            length += 1
-            if "speed" in info:
-                speed_sum += float(info["speed"])
-                speed_count += 1
-            for key, value in info.items():
-                if key.startswith("reward/"):
-                    terms[key] = terms.get(key, 0.0) + float(value)
-            if terminated or truncated or (max_steps is not None and length >= max_steps):
-                break
-        returns.append(total)
-        lengths.append(length)
-        falls.append(float(terminated))
-        if speed_count:
-            speeds.append(speed_sum / speed_count)
-        for key, value in terms.items():
-            term_sums.setdefault(key, []).append(value)
-    result = {"return": float(np.mean(returns)), "return_std": float(np.std(returns)),
-              "length": float(np.mean(lengths)), "fell": float(np.mean(falls))}
+    runs = [run_episode(env, act, seed + episode, max_steps) for episode in range(episodes)]
+    lengths = [run["length"] for run in runs]
+    result = {"return": float(np.mean([run["return"] for run in runs])),
+              "return_std": float(np.std([run["return"] for run in runs])),
+              "length": float(np.mean(lengths)), "fell": float(np.mean([float(run["fell"]) for run in runs]))}
     if step_s is not None:
         result["survival_s"] = float(np.mean(lengths)) * step_s
+    speeds = [run["speed"] for run in runs if run["speed"] is not None]
     if speeds:
         result["speed"] = float(np.mean(speeds))
+    term_sums: dict[str, list[float]] = {}
+    for run in runs:
+        for key, value in run["terms"].items():
+            term_sums.setdefault(key, []).append(value)
     for key, values in sorted(term_sums.items()):
         result[key] = float(np.mean(values))
     return result

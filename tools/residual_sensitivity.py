@@ -12,25 +12,18 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+from reflexdsl.agents.evaluation import run_episode
 from reflexdsl.envs import make
 
 
 def falls_with_constant_action(action, *, topology, params, speed, noise, episodes, first_seed):
     env = make("residual", topology=topology, params=params, target_speed=speed, position_noise=noise[0],
                velocity_noise=noise[1], random_swap=True)
-    falls, returns = 0, []
     try:
-        for seed in range(first_seed, first_seed + episodes):
-            env.reset(seed=seed)
-            total, terminated, truncated = 0.0, False, False
-            while not (terminated or truncated):
-                _, reward, terminated, truncated, _ = env.step(action)
-                total += reward
-            falls += bool(terminated)
-            returns.append(total)
+        runs = [run_episode(env, lambda obs: action, seed) for seed in range(first_seed, first_seed + episodes)]
     finally:
         env.close()
-    return falls, float(np.mean(returns))
+    return sum(run["fell"] for run in runs), float(np.mean([run["return"] for run in runs]))
 
 
 def main() -> None:

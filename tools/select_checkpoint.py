@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
 from reflexdsl.agents.threads import setup_torch_threads
 
 
@@ -22,7 +23,7 @@ def main() -> None:
     from reflexdsl.agents import load_policy
     from reflexdsl.agents.checkpoint import list_checkpoints
 
-    from reflexdsl.commands.evaluate import compare_with_nominal
+    from reflexdsl.commands.evaluate import compare_with_nominal, score_episodes
     from reflexdsl.commands.walk import make_walker_env
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -40,12 +41,13 @@ def main() -> None:
                           (kwargs.get("position_noise", 0.0), kwargs.get("velocity_noise", 0.0)),
                           random_swap=bool(kwargs.get("random_swap")))
     seeds = range(args.first_seed, args.first_seed + args.episodes)
+    act_dim = env.action_space.shape[0]
+    nominal_rows = score_episodes(env, lambda obs: np.zeros(act_dim), seeds, config["speed"])  # a = 0, once
     print(f"{'step':>8} {'survived':>8} {'speed err':>9} {'return':>8}   (a = 0 on the same starts below)")
-    nominal = None
     qualified = []
     try:
         for step, path in found:
-            _, summary = compare_with_nominal(load_policy(path), env, seeds, config["speed"])
+            _, summary = compare_with_nominal(load_policy(path), env, seeds, config["speed"], nominal=nominal_rows)
             nominal = summary["nominal"]
             p = summary["policy"]
             ok = p["survived"] == p["episodes"] and p["return"] > nominal["return"]

@@ -86,34 +86,32 @@ def run(args) -> int:
     return 0
 
 
-def compare_with_nominal(policy, env, seeds, target: float) -> tuple[list[dict], dict]:
+def compare_with_nominal(policy, env, seeds, target: float, nominal: list[dict] | None = None) -> tuple[list[dict], dict]:
     """Each seed's episode with the policy's deterministic action and with a = 0, on the same residual env:
-    (episodes [{"seed", "policy": {...}, "nominal": {...}}], summary {"policy": {...}, "nominal": {...}})."""
+    (episodes [{"seed", "policy": {...}, "nominal": {...}}], summary {"policy": {...}, "nominal": {...}}).
+    `nominal` is a = 0's `score_episodes` on the same env and seeds, when already known."""
     import numpy as np
 
-    controllers = {"policy": policy.act, "nominal": lambda obs: np.zeros(policy.act_dim)}
-    episodes = []
+    rows = {"policy": score_episodes(env, policy.act, seeds, target),
+            "nominal": nominal or score_episodes(env, lambda obs: np.zeros(policy.act_dim), seeds, target)}
+    episodes = [{"seed": seed, "policy": p, "nominal": n} for seed, p, n in zip(seeds, *rows.values(), strict=True)]
+    return episodes, {name: _summarize(runs) for name, runs in rows.items()}
+
+
+def score_episodes(env, act, seeds, target: float) -> list[dict]:
+    """One episode per seed: time survived, fall, mean speed (distance / time), |speed - target|, return and
+    per-term reward sums."""
+    from reflexdsl.agents.evaluation import run_episode
+
+    rows = []
     for seed in seeds:
-        episodes.append({"seed": seed, **{name: _episode(env, act, seed, target) for name, act in controllers.items()}})
-    return episodes, {name: _summarize([row[name] for row in episodes]) for name in controllers}
-
-
-def _episode(env, act, seed: int, target: float) -> dict:
-    obs, info = env.reset(seed=seed)
-    x0 = info["distance"]
-    total = 0.0
-    terms: dict[str, float] = {}
-    terminated = truncated = False
-    while not (terminated or truncated):
-        obs, reward, terminated, truncated, info = env.step(act(obs))
-        total += float(reward)
-        for key, value in info.items():
-            if key.startswith("reward/"):
-                terms[key[len("reward/"):]] = terms.get(key[len("reward/"):], 0.0) + float(value)
-    survived = env.unwrapped.walker.time
-    speed = (info["distance"] - x0) / max(survived, 1e-9)
-    return {"survived_s": survived, "fell": bool(terminated), "speed": speed, "speed_error": abs(speed - target),
-            "return": total, "reward_terms": terms}
+        run = run_episode(env, act, seed)
+        survived = env.unwrapped.walker.time
+        speed = (run["info"]["distance"] - run["reset_info"]["distance"]) / max(survived, 1e-9)
+        rows.append({"survived_s": survived, "fell": run["fell"], "speed": speed, "speed_error": abs(speed - target),
+                     "return": run["return"],
+                     "reward_terms": {key.removeprefix("reward/"): value for key, value in run["terms"].items()}})
+    return rows
 
 
 def _summarize(rows: list[dict]) -> dict:

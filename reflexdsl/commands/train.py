@@ -16,6 +16,7 @@ import json
 import math
 from pathlib import Path
 
+from reflexdsl.agents.config import SCHEDULES
 from reflexdsl.errors import UserError
 
 DEFAULT_TOPOLOGY = "topologies/h0918_rs2.reflex"
@@ -48,7 +49,7 @@ def register(subparsers) -> None:
     parser.add_argument("--vector", choices=("auto", "sync", "async"),
                         help="how the K envs step: in this process (sync) or in worker processes (async); "
                              "auto = async for the walker with K >= 2 unless --schedule overlap (default auto)")
-    parser.add_argument("--schedule", choices=("rounds", "spread", "overlap"),
+    parser.add_argument("--schedule", choices=SCHEDULES,
                         help="MPO updates in rounds of batch_iterations every steps_between_batches steps (the "
                              "reference; default for --env-id), spread one at a time while async envs step, or each "
                              "round in a background thread while the envs step with the previous round's actor (same "

@@ -77,21 +77,18 @@ def scenario_from_args(args) -> tuple[list, dict[str, float]]:
 
 
 def load_policy_for_user(path: str):
-    """`load_policy`, with a missing, corrupt or foreign file reported as a UserError (exit code 1). Acting is
-    one small forward pass per step: one torch thread, idle OpenMP threads asleep (agents/threads.py)."""
+    """`load_policy` for a command: a missing path gets a hint, a corrupt or foreign file raises CheckpointError
+    (a UserError, exit code 1). Acting is one small forward pass per step: one torch thread, idle OpenMP threads
+    asleep (agents/threads.py)."""
     from reflexdsl.agents.threads import setup_torch_threads
 
     setup_torch_threads(1)
     from reflexdsl.agents import load_policy
-    from reflexdsl.agents.checkpoint import CheckpointError
 
     if not Path(path).exists():
         raise UserError(f"{path}: no such policy file or run directory", hint="train one with `reflexdsl train`",
                         exit_code=1)
-    try:
-        return load_policy(path)
-    except CheckpointError as exc:
-        raise UserError(str(exc), exit_code=1) from None
+    return load_policy(path)
 
 
 def parse_weakness(items: list[str]) -> dict[str, float]:
