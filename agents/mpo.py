@@ -222,6 +222,15 @@ class MPO:
         }
 
     def load_state_dict(self, state: dict) -> None:
+        self.load_learned_state(state)
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.dual_optimizer.load_state_dict(state["dual_optimizer"])
+        self.generator.set_state(state["generator"])
+
+    def load_learned_state(self, state: dict) -> None:
+        """What training has learned: networks, target networks, duals and observation statistics; not the
+        optimizers' moments and learning rates, nor the sampling generator (a warm start keeps its own)."""
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.target_actor.load_state_dict(state["target_actor"])
@@ -229,10 +238,6 @@ class MPO:
         with torch.no_grad():
             for name in self.dual_names:
                 getattr(self, name).copy_(state["duals"][name])
-        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
-        self.dual_optimizer.load_state_dict(state["dual_optimizer"])
         self.normalizer.load_state_dict(state["normalizer"])
-        self.generator.set_state(state["generator"])
 
     dual_names = ("log_temperature", "log_penalty_temperature", "log_alpha_mean", "log_alpha_std")

@@ -77,6 +77,7 @@ class RunOptions:
     keep_checkpoints: int = 2
     progress: bool | None = None  # None: tqdm shows the bar only on a terminal
     tensorboard: bool = True
+    init_from: str | None = None  # checkpoint whose learned state a fresh run started from (Trainer.warm_start)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -214,6 +215,26 @@ class Trainer:
             self.counters.updates_from_step = max(self.counters.updates_from_step,
                                                   self.counters.steps + self.hparams.mpo.steps_before_batches)
         self.resumed = True
+
+    def warm_start(self, payload: dict[str, Any]) -> None:
+        """Start this fresh run from another run's learned state (MPO.load_learned_state): e.g. fine-tune a
+        trained policy under another reward, speed or scenario. The optimizers start afresh with this run's
+        learning rates; counters, replay and exploration are this run's own, so steps_before_batches and
+        actor_delay_steps apply again and give the critic time to learn the new returns first."""
+        source = payload.get("env", {})
+        if source.get("mode") != self.spec.mode:
+            raise ValueError(f"it was trained in mode {source.get('mode')}, this run is {self.spec.mode}")
+        if (payload["obs_dim"], payload["act_dim"]) != (self.obs_dim, self.act_dim):
+            raise ValueError(f"it has {payload['obs_dim']} observations and {payload['act_dim']} actions, this "
+                             f"env {self.obs_dim} and {self.act_dim}")
+        if payload["action_map"] != self.action_map.to_dict():
+            raise ValueError("its actions map onto the env differently (another residual scale or action range)")
+        try:
+            self.agent.load_learned_state(payload["agent"])
+        except RuntimeError as exc:  # networks of another shape (--set mpo.hidden_sizes)
+            raise ValueError(f"its networks do not fit this run's: {str(exc).splitlines()[0]}") from None
+        if self.overlap:
+            self.acting_actor.load_state_dict(self.agent.actor.state_dict())
 
     def save_checkpoint(self) -> Path:
         self._finish_group()

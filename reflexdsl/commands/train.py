@@ -73,6 +73,10 @@ def register(subparsers) -> None:
                         help="show the progress bar (default: only on a terminal)")
     parser.add_argument("--tensorboard", action=argparse.BooleanOptionalAction, default=None,
                         help="write TensorBoard logs (default on)")
+    parser.add_argument("--init-from", metavar="POLICY",
+                        help="start a new run from a trained policy's networks, duals and observation statistics "
+                             "(a run folder, a checkpoint file or a shipped policy folder), e.g. to fine-tune it "
+                             "under another --env-kwarg reward or scenario; same --mode and action space")
     parser.add_argument("--resume", action="store_true", help="continue RUN_DIR from its newest checkpoint")
     parser.add_argument("--out", required=True, metavar="RUN_DIR", help="run folder (new, or existing with --resume)")
     parser.set_defaults(func=run)
@@ -84,6 +88,9 @@ def run(args: argparse.Namespace) -> int:
     setup_torch_threads(args.threads)
     out = Path(args.out)
     if args.resume:
+        if args.init_from is not None:
+            raise UserError("--init-from starts a new run; --resume continues one from its own checkpoint",
+                            hint="drop one of them")
         trainer = _resume(args, out)
         if trainer is None:
             return 0
@@ -107,6 +114,7 @@ def _fresh(args, out: Path):
     spec = _env_spec(args)
     hparams = HyperParameters.for_mode(spec.mode)
     _apply_overrides(hparams, args.overrides)
+    source = _warm_start_source(args.init_from) if args.init_from is not None else None
     walker = spec.mode != "gym"
     # the walker's defaults are the fastest measured on 2 cores (docs/PERFORMANCE.md): 8 envs stepped in this
     # process while a background thread runs the updates
@@ -122,8 +130,18 @@ def _fresh(args, out: Path):
         keep_checkpoints=_default(args.keep_checkpoints, 2),
         log_every=_default(args.log_every, 5_000 if walker else 1_000),
         save_replay=bool(args.save_replay), progress=args.progress,
-        tensorboard=_default(args.tensorboard, True))
+        tensorboard=_default(args.tensorboard, True),
+        init_from=None if source is None else str(source[0]))
     trainer = _make_trainer(out, spec, hparams, options)
+    if source is not None:
+        path, payload = source
+        try:
+            trainer.warm_start(payload)
+        except ValueError as exc:
+            trainer.close()
+            raise UserError(f"--init-from {args.init_from}: {exc}",
+                            hint="a policy can only start a run of the same mode and action space") from None
+        print(f"starting from {path} (step {payload['counters']['steps']} of {payload['env']['mode']} run)")
     out.mkdir(parents=True, exist_ok=True)
     write_run_config(out, spec, hparams, options)
     return trainer
@@ -164,6 +182,18 @@ def _resume(args, out: Path):
     trainer.restore(payload)
     print(f"resuming {out} from {path.name} (step {step})")
     return trainer
+
+
+def _warm_start_source(given: str):
+    """(checkpoint path, payload) of --init-from; a missing or corrupt file is a CheckpointError (exit 1)."""
+    from reflexdsl.agents.checkpoint import load_checkpoint
+    from reflexdsl.agents.policy import resolve_checkpoint
+
+    path = resolve_checkpoint(given)
+    payload = load_checkpoint(path)
+    if not isinstance(payload, dict) or not {"env", "agent", "obs_dim", "act_dim", "action_map", "counters"} <= payload.keys():
+        raise UserError(f"--init-from {given}: {path} is not a training checkpoint", exit_code=1)
+    return path, payload
 
 
 def _check_unchanged(args, spec, saved: dict) -> None:

@@ -355,3 +355,50 @@ def test_keep_checkpoints_zero_keeps_every_checkpoint(tmp_path):
 def test_negative_keep_checkpoints_is_refused(capsys):
     fails(capsys, ["train", *QUICK, "--steps", "300", "--keep-checkpoints", "-1", "--out", "x"], 2,
           "must be zero or a positive whole number")
+
+
+def test_init_from_starts_a_new_run_with_the_trained_networks(learned, tmp_path, capsys):
+    """A warm start carries the networks, duals and observation statistics over: before its own updates begin
+    the new run evaluates exactly like its source did; its counters, optimizers and learning rates are its own."""
+    source = load_checkpoint(list_checkpoints(learned)[-1][1])
+    out = tmp_path / "tuned"
+    assert main(["train", *LEARN[:-2], "--steps", "300", "--eval-every", "300", "--set", "mpo.steps_before_batches=1000",
+                 "--set", "mpo.lr_actor=2e-4", "--init-from", str(learned), "--out", str(out)]) == 0
+    assert "starting from" in capsys.readouterr().out
+    evals = rows(out / "eval.csv")
+    assert float(evals[0]["return"]) == pytest.approx(float(rows(learned / "eval.csv")[-1]["return"]), rel=1e-4)
+    tuned = load_checkpoint(list_checkpoints(out)[-1][1])
+    assert tuned["counters"]["steps"] == 300 and tuned["counters"]["updates"] == 0
+    for part in ("actor", "critic", "target_actor", "target_critic"):
+        for key, value in source["agent"][part].items():
+            assert torch.equal(tuned["agent"][part][key], value), (part, key)
+    for key, value in source["agent"]["duals"].items():
+        assert torch.equal(tuned["agent"]["duals"][key], value)
+    assert tuned["agent"]["actor_optimizer"]["param_groups"][0]["lr"] == 2e-4
+    assert not tuned["agent"]["actor_optimizer"]["state"]  # fresh moments
+    assert read_config(out)["options"]["init_from"] == str(list_checkpoints(learned)[-1][1])
+
+
+def read_config(run: Path) -> dict:
+    import json
+
+    return json.loads((run / "config.json").read_text())
+
+
+def test_init_from_bad_inputs(short_run, tmp_path, capsys):
+    ckpt = str(list_checkpoints(short_run)[-1][1])
+    out = tmp_path / "new"
+    fails(capsys, ["train", *QUICK, "--steps", "300", "--init-from", str(tmp_path / "none"), "--out", str(out)], 1,
+          "no such policy file or run folder")
+    fails(capsys, ["train", "--steps", "900", "--resume", "--init-from", ckpt, "--out", str(short_run)], 2,
+          "--init-from starts a new run")
+    fails(capsys, ["train", *QUICK, "--steps", "300", "--set", "mpo.hidden_sizes=16,16", "--init-from", ckpt,
+                   "--out", str(out)], 2, "its networks do not fit this run's")
+    fails(capsys, ["train", *QUICK[2:], "--env-id", "MountainCarContinuous-v0", "--steps", "300", "--init-from",
+                   ckpt, "--out", str(out)], 2, "it has 3 observations and 1 actions, this env 2 and 1")
+    broken = tmp_path / "broken.ckpt"
+    broken.write_bytes(Path(ckpt).read_bytes()[:-10])
+    fails(capsys, ["train", *QUICK, "--steps", "300", "--init-from", str(broken), "--out", str(out)], 1, "corrupt")
+    fails(capsys, ["train", "--mode", "residual", "--topology", TOPOLOGY, "--steps", "300", "--init-from", ckpt,
+                   "--out", str(out)], 2, "it was trained in mode gym, this run is residual")
+    assert not out.exists()  # nothing written for a refused start
