@@ -125,6 +125,10 @@ class H0918WalkEnv(gym.Env):
         self._steps = 0
         self._distance_start = 0.0
         self._max_steps = int(round(self.duration_s / (control_dt * frame_skip)))
+        # the mean_speed term's window: the COM's forward position at the last `window` steps (a ring)
+        self.step_dt = control_dt * frame_skip  # seconds per env step
+        window = max(1, int(round(self.weights.mean_speed_window_s / self.step_dt)))
+        self._com_x = np.zeros(window + 1) if self.weights.mean_speed > 0 else None
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -138,6 +142,8 @@ class H0918WalkEnv(gym.Env):
         self._delta_p[:] = 0.0
         self._prev_delta_p[:] = 0.0
         self._distance_start = float(self.walker.com()[0][0])
+        if self._com_x is not None:
+            self._com_x[:] = self._distance_start
         return self._observation(), self._info({})
 
     def step(self, action):
@@ -188,7 +194,17 @@ class H0918WalkEnv(gym.Env):
             action_dim=self.action_dim, limit_torques=w.limit_torques(), pitch=float(d.qpos[h.tilt_q]),
             pitch_rate=float(d.qvel[h.tilt_v]), vy=float(comv[1]),
             delta_p=self._delta_p if self.mode == "residual" else None,
-            prev_delta_p=self._prev_delta_p if self.mode == "residual" else None)
+            prev_delta_p=self._prev_delta_p if self.mode == "residual" else None,
+            mean_vx=None if self._com_x is None else self._mean_speed(float(com[0])))
+
+    def _mean_speed(self, x: float) -> float:
+        """v̄ over the last len(ring) − 1 steps, or since the reset while the episode is shorter than that."""
+        ring = self._com_x
+        window = ring.shape[0] - 1
+        slot = self._steps % ring.shape[0]
+        ring[slot] = x
+        span = min(self._steps, window)
+        return (x - ring[(self._steps - span) % ring.shape[0]]) / (span * self.step_dt)
 
     def _info(self, terms: dict[str, float]) -> dict[str, Any]:
         w = self.walker

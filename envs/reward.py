@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 TERMS = ("speed", "grf", "excitation_change", "muscle_count", "joint_limit", "pitch", "pitch_rate",
-         "vertical_com_velocity", "residual_change")
+         "vertical_com_velocity", "residual_change", "mean_speed")
 
 
 @dataclass
@@ -35,6 +35,11 @@ class RewardWeights:
     # k in r_v = exp(−k (v − v*)²) (s²/m²). The paper's k is 1, which makes r_v very flat: 0.1 m/s too slow
     # costs 1 % of it. A larger k is a documented training choice (docs/TRAINING.md), not the paper's reward
     speed_sharpness: float = 1.0
+    # c in −c |v̄ − v*|, v̄ the COM's mean forward speed over the last `mean_speed_window_s` (reward per step per
+    # m/s). Not in the paper (c = 0): r_v acts on the instantaneous speed, which swings ±0.08 m/s within a stride,
+    # so it barely notices a mean speed a few 0.01 m/s off; this term does (a training choice, docs/TRAINING.md)
+    mean_speed: float = 0.0
+    mean_speed_window_s: float = 2.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -45,7 +50,10 @@ class RewardWeights:
         if unknown:
             raise ValueError(f"unknown reward coefficient(s): {', '.join(unknown)}; known: "
                              f"{', '.join(cls.__dataclass_fields__)}")
-        return cls(**{k: float(v) for k, v in values.items()})
+        weights = cls(**{k: float(v) for k, v in values.items()})
+        if not weights.mean_speed_window_s > 0:
+            raise ValueError(f"mean_speed_window_s must be a positive time in s, got {weights.mean_speed_window_s}")
+        return weights
 
 
 def speed_reward(vx: float, target: float, sharpness: float = 1.0) -> float:
@@ -56,8 +64,10 @@ def speed_reward(vx: float, target: float, sharpness: float = 1.0) -> float:
 def reward_terms(w: RewardWeights, *, vx: float, target_speed: float, contact_load: float,
                  excitation: np.ndarray, prev_excitation: np.ndarray, activation: np.ndarray, action_dim: int,
                  limit_torques: np.ndarray, pitch: float, pitch_rate: float, vy: float,
-                 delta_p: np.ndarray | None, prev_delta_p: np.ndarray | None) -> dict[str, float]:
-    """Each term already multiplied by its signed coefficient; the reward is their sum."""
+                 delta_p: np.ndarray | None, prev_delta_p: np.ndarray | None,
+                 mean_vx: float | None = None) -> dict[str, float]:
+    """Each term already multiplied by its signed coefficient; the reward is their sum. `mean_vx` is the
+    windowed mean speed v̄ of the mean_speed term (None: the term is 0)."""
     n = excitation.shape[0]
     terms = {
         "speed": w.speed * speed_reward(vx, target_speed, w.speed_sharpness),
@@ -69,6 +79,7 @@ def reward_terms(w: RewardWeights, *, vx: float, target_speed: float, contact_lo
         "pitch_rate": -w.pitch_rate * pitch_rate ** 2,
         "vertical_com_velocity": -w.vertical_com_velocity * vy ** 2,
         "residual_change": 0.0,
+        "mean_speed": 0.0 if mean_vx is None else -w.mean_speed * abs(mean_vx - target_speed),
     }
     if delta_p is not None and prev_delta_p is not None and delta_p.size:
         terms["residual_change"] = -w.residual_change * float(np.sum((delta_p - prev_delta_p) ** 2)) / 4.0

@@ -390,3 +390,30 @@ def test_speed_reward_is_the_papers_below_target_and_one_above(vx, target, k):
     assert speed_reward(vx, target) == (1.0 if vx >= target else pytest.approx(math.exp(-((vx - target) ** 2))))
     sharp = speed_reward(vx, target, k)
     assert sharp == (1.0 if vx >= target else pytest.approx(math.exp(-k * (vx - target) ** 2)))
+
+
+def test_mean_speed_term_penalizes_the_windowed_mean_speed():
+    """The training-only mean_speed term is −c |v̄ − v*| with v̄ the COM's displacement over the last window
+    (or since the reset) divided by its duration; the oracle is the env's own `distance` in info."""
+    c, window_s, target = 3.0, 0.5, 1.2
+    env = make_env("reflex", reward={"mean_speed": c, "mean_speed_window_s": window_s}, target_speed=target,
+                   duration_s=1.5)
+    plain = make_env("reflex", target_speed=target, duration_s=1.5)
+    _, info = env.reset(seed=3)
+    plain.reset(seed=3)
+    dt = env.unwrapped.step_dt
+    window = round(window_s / dt)
+    distances = [info["distance"]]
+    for t in range(1, 60):
+        _, reward, terminated, _, info = env.step(zero_action(env))
+        _, plain_reward, _, _, plain_info = plain.step(zero_action(plain))
+        distances.append(info["distance"])
+        span = min(t, window)
+        expected = -c * abs((distances[t] - distances[t - span]) / (span * dt) - target)
+        assert info["reward/mean_speed"] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+        assert plain_info["reward/mean_speed"] == 0.0  # off by default (the paper's reward)
+        assert reward - info["reward/mean_speed"] == pytest.approx(plain_reward, abs=1e-9)  # nothing else changes
+        if terminated:
+            break
+    with pytest.raises(ValueError, match="mean_speed_window_s must be a positive time"):
+        make_env("reflex", reward={"mean_speed": 1.0, "mean_speed_window_s": 0})
