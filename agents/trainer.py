@@ -231,7 +231,7 @@ class Trainer:
             raise ValueError("its actions map onto the env differently (another residual scale or action range)")
         try:
             self.agent.load_learned_state(payload["agent"])
-        except RuntimeError as exc:  # networks of another shape (--set mpo.hidden_sizes)
+        except (RuntimeError, KeyError, TypeError) as exc:  # networks of another shape (--set mpo.hidden_sizes)
             raise ValueError(f"its networks do not fit this run's: {str(exc).splitlines()[0]}") from None
         if self.overlap:
             self.acting_actor.load_state_dict(self.agent.actor.state_dict())

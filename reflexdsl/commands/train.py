@@ -4,6 +4,7 @@
         --steps 2000000 --envs 4 --out runs/residual
     reflexdsl train --env-id Pendulum-v1 --steps 20000 --out runs/pendulum
     reflexdsl train --steps 4000000 --resume --out runs/residual      # continue a run to 4e6 steps
+    reflexdsl train --mode residual ... --init-from runs/residual --out runs/tuned   # fine-tune a trained policy
 
 RUN_DIR gets config.json, train.csv, eval.csv, tensorboard/, checkpoints/step_*.ckpt and, at the end,
 summary.json. `reflexdsl walk --policy RUN_DIR` runs the newest checkpoint's deterministic policy.

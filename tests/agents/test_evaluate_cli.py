@@ -81,3 +81,19 @@ def test_the_shipped_policy_folder_loads_and_walks(capsys):
     assert policy.mode == "residual" and policy.act_dim == 4 and policy.source.name == "policy.ckpt"
     assert main(["walk", TOPOLOGY, "--params", PARAMS, "--duration", "1", "--policy", str(shipped)]) == 0
     assert "(residual)" in capsys.readouterr().out
+
+
+def test_the_shipped_policy_reproduces_its_recorded_nominal_start_result(tmp_path, capsys):
+    """The 25 s walk from the nominal initial state, recorded in the shipped summary.json, comes out the same."""
+    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2"
+    recorded = json.loads((shipped / "summary.json").read_text())
+    recorded = next(v for k, v in recorded.items() if k.startswith("test_results"))["nominal_start"]
+    out = tmp_path / "nominal.json"
+    assert main(["evaluate", str(shipped), "--episodes", "1", "--noise", "0", "0", "--legs", "right",
+                 "--json", str(out)]) == 0
+    assert "policy better on: return" in capsys.readouterr().out
+    got = json.loads(out.read_text())["summary"]
+    for who in ("policy", "nominal"):
+        assert got[who]["survived"] == recorded[who]["survived"] == 1
+        assert got[who]["return"] == pytest.approx(recorded[who]["return"], rel=1e-9)
+        assert got[who]["speed_error"] == pytest.approx(recorded[who]["speed_error"], rel=1e-6)
