@@ -402,3 +402,18 @@ def test_init_from_bad_inputs(short_run, tmp_path, capsys):
     fails(capsys, ["train", "--mode", "residual", "--topology", TOPOLOGY, "--steps", "300", "--init-from", ckpt,
                    "--out", str(out)], 2, "it was trained in mode gym, this run is residual")
     assert not out.exists()  # nothing written for a refused start
+
+
+def test_init_from_the_shipped_walker_policy(tmp_path, capsys):
+    """The way a user fine-tunes the shipped policy: a shipped policy folder starts a walker run with its weights."""
+    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2"
+    out = tmp_path / "tuned"
+    assert main(["train", "--mode", "residual", "--topology", TOPOLOGY, "--steps", "40", "--envs", "2",
+                 "--eval-every", "0", "--no-tensorboard", "--set", "mpo.steps_before_batches=1000",
+                 "--env-kwarg", 'reward={"speed_sharpness": 6}', "--init-from", str(shipped), "--out", str(out)]) == 0
+    assert "policy.ckpt (step 95000 of residual run)" in capsys.readouterr().out
+    source = load_checkpoint(shipped / "policy.ckpt")
+    tuned = load_checkpoint(list_checkpoints(out)[-1][1])
+    for key, value in source["agent"]["actor"].items():
+        assert torch.equal(tuned["agent"]["actor"][key], value), key
+    assert tuned["env"]["env_kwargs"] == {"reward": {"speed_sharpness": 6}}
