@@ -1,0 +1,66 @@
+"""The shipped Residual-Reflex RL policy from Python: load it, walk 25 s beside the nominal controller (a = 0),
+and see how far it moves each of the four reflex parameters, p = p0·(1 + λa).
+
+    .venv/bin/python examples/agents_shipped_policy.py [--duration 25]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from reflexdsl.agents import load_policy
+from reflexdsl.envs import make
+
+ROOT = Path(__file__).resolve().parents[1]
+POLICY = ROOT / "policies" / "residual_h0918_rs2_speed1.2"
+
+
+def walk(env, act) -> tuple[dict, np.ndarray]:
+    """One episode from the nominal initial state; the info of its last step and every action taken."""
+    obs, info = env.reset(seed=0)
+    actions, total, done = [], 0.0, False
+    while not done:
+        action = act(obs)
+        obs, reward, terminated, truncated, info = env.step(action)
+        actions.append(action)
+        total += reward
+        done = terminated or truncated
+    return {**info, "return": total, "fell": terminated}, np.array(actions)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=25.0, help="episode length in s")
+    args = parser.parse_args()
+    policy = load_policy(POLICY)
+    config = policy.config  # the env the policy was trained in: mode, topology, params, target speed
+    print(f"policy: {policy.source.relative_to(ROOT)}, {config['mode']} mode, trained {config['step']} steps "
+          f"(this stage), target {config['speed']} m/s")
+    # the paper's reward (no training-only reward options) and the nominal initial state (no start noise)
+    env = make(config["mode"], topology=str(ROOT / config["topology"]), params=str(ROOT / config["params"]),
+               target_speed=config["speed"], duration_s=args.duration)
+    try:
+        results = {"policy": walk(env, policy.act),
+                   "nominal (a = 0)": walk(env, lambda obs: np.zeros(policy.act_dim))}
+        kernel = env.unwrapped.kernel
+        slots, params = kernel.residual_names, kernel.residual_params
+        p0, lam = np.asarray(kernel.residual_nominal), kernel.residual_scale
+    finally:
+        env.close()
+    for label, (info, _) in results.items():
+        speed = info["distance"] / info["time"]
+        print(f"{label:>16}: {'fell' if info['fell'] else 'walked'} {info['time']:.2f} s at {speed:.3f} m/s, "
+              f"return {info['return']:.1f}")
+    actions = results["policy"][1]
+    print(f"the policy's reflex parameters over the walk (λ = {lam}):")
+    for k, (slot, name) in enumerate(zip(slots, params, strict=True)):
+        p = p0[k] * (1 + lam * actions[:, k])
+        print(f"  {slot} {name:<18} p0 = {p0[k]:8.4f}   p from {p.min():8.4f} to {p.max():8.4f}   "
+              f"RMS a = {np.sqrt(np.mean(actions[:, k] ** 2)):.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
