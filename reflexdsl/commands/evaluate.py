@@ -15,7 +15,10 @@ EXAMPLES = """examples:
   reflexdsl evaluate policies/residual_h0918_rs2_speed1.2/policy.ckpt
   reflexdsl evaluate runs/residual --episodes 10 --noise 0.02 0.1 --legs random --json out/eval.json
   reflexdsl evaluate runs/residual --noise 0 0 --episodes 1 --weakness soleus=0.83
+  reflexdsl evaluate runs/ft6 --checkpoints --episodes 10 --from-step 40000   # choose a checkpoint on validation starts
 """
+
+VALIDATION_FIRST_SEED = 1_000_000  # the trainer's evaluation starts (agents.trainer.EVAL_SEED_OFFSET)
 
 
 def register(subparsers) -> None:
@@ -30,13 +33,20 @@ def register(subparsers) -> None:
     p.add_argument("--speed", type=float, help="target speed, m/s (default: the policy's)")
     add_scenario_arguments(p)
     p.add_argument("--episodes", type=int, default=5, help="episodes per controller (default 5)")
-    p.add_argument("--first-seed", type=int, default=0, help="seed of the first episode's initial state (default 0)")
+    p.add_argument("--first-seed", type=int,
+                   help=f"seed of the first episode's initial state (default 0; with --checkpoints "
+                        f"{VALIDATION_FIRST_SEED}, the trainer's own evaluation starts)")
     p.add_argument("--noise", type=float, nargs=2, metavar=("POS", "VEL"),
                    help="std of initial position (rad) and velocity (rad/s) noise (default: the policy's training "
                         "starts, else 0 0)")
     p.add_argument("--legs", choices=("right", "left", "random"),
                    help="leg in stance at the start: right, left, or drawn per episode from its seed (default: as "
                         "in training, else right)")
+    p.add_argument("--checkpoints", action="store_true",
+                   help="evaluate every checkpoint of the run folder POLICY (keep them with `reflexdsl train "
+                        "--keep-checkpoints 0`) and choose one: among those that survive every start and earn more "
+                        "reward than a = 0, the smallest speed error")
+    p.add_argument("--from-step", type=int, default=0, metavar="N", help="with --checkpoints: skip earlier ones")
     p.add_argument("--json", metavar="FILE", help="also write every episode and the summary as JSON")
     p.set_defaults(func=run)
 
@@ -44,11 +54,85 @@ def register(subparsers) -> None:
 def run(args) -> int:
     if args.episodes < 1:
         raise UserError(f"--episodes must be at least 1, got {args.episodes}")
-    policy = load_policy_for_user(args.policy)
+    if args.first_seed is None:
+        args.first_seed = VALIDATION_FIRST_SEED if args.checkpoints else 0
+    if args.checkpoints:
+        return _choose_checkpoint(args)
+    policy = _residual_policy(args.policy)
+    env, setting = _residual_env(args, policy)
+    try:
+        episodes, summary = compare_with_nominal(policy, env, _seeds(args), args.speed)
+    finally:
+        env.close()
+    print(f"policy   {args.policy} (step {policy.config['step']})")
+    print(_describe(setting, args))
+    print(_table(episodes, summary))
+    if args.json:
+        write_json_atomic(args.json, {"policy": str(args.policy), "step": policy.config["step"], **setting,
+                                      "episodes": episodes, "summary": summary})
+        print(f"wrote    {args.json}")
+    return 0
+
+
+def _choose_checkpoint(args) -> int:
+    """--checkpoints: every checkpoint of a run against a = 0 (scored once) on the same starts, and the choice."""
+    import numpy as np
+
+    from reflexdsl.agents.checkpoint import list_checkpoints
+
+    run_dir = Path(args.policy)
+    if not run_dir.is_dir():
+        raise UserError(f"--checkpoints needs a run folder, not {args.policy}", exit_code=1)
+    found = [(step, path) for step, path in list_checkpoints(run_dir) if step >= args.from_step]
+    if not found:
+        raise UserError(f"no checkpoint at or after step {args.from_step} in {run_dir / 'checkpoints'}",
+                        hint="keep every checkpoint with `reflexdsl train --keep-checkpoints 0`", exit_code=1)
+    first = _residual_policy(found[0][1])
+    env, setting = _residual_env(args, first)
+    seeds = _seeds(args)
+    rows = []
+    try:
+        nominal = score_episodes(env, lambda obs: np.zeros(first.act_dim), seeds, args.speed)
+        print(f"run      {run_dir}: {len(found)} checkpoint{'s' if len(found) > 1 else ''} from step {found[0][0]}, "
+              f"starts {seeds.start}..{seeds.stop - 1}")
+        print(_describe(setting, args))
+        print(f"{'step':>8} {'survived':>8} {'speed err':>9} {'return':>8}   (a = 0 on the same starts below)")
+        for step, path in found:
+            _, summary = compare_with_nominal(_residual_policy(path), env, seeds, args.speed, nominal=nominal)
+            p, n = summary["policy"], summary["nominal"]
+            ok = p["survived"] == p["episodes"] and p["return"] > n["return"]
+            rows.append({"step": step, "checkpoint": str(path), "qualifies": ok, **p})
+            print(f"{step:>8} {p['survived']:>5}/{p['episodes']} {p['speed_error']:>9.4f} {p['return']:>8.1f}"
+                  + ("  qualifies" if ok else ""), flush=True)
+    finally:
+        env.close()
+    print(f"{'a = 0':>8} {n['survived']:>5}/{n['episodes']} {n['speed_error']:>9.4f} {n['return']:>8.1f}")
+    qualified = [r for r in rows if r["qualifies"]]
+    chosen = min(qualified, key=lambda r: (r["speed_error"], r["step"])) if qualified else None
+    if chosen:
+        print(f"chosen: step {chosen['step']} ({chosen['checkpoint']}), speed error {chosen['speed_error']:.4f} "
+              f"on these starts")
+    else:
+        print("no checkpoint survives every start and beats a = 0 on reward")
+    if args.json:
+        write_json_atomic(args.json, {"run": str(run_dir), **setting, "seeds": list(seeds), "checkpoints": rows, "nominal": n,
+                                      "chosen": chosen})
+        print(f"wrote    {args.json}")
+    return 0
+
+
+def _residual_policy(path):
+    policy = load_policy_for_user(path)
     if policy.mode != "residual":
-        raise UserError(f"{args.policy}: a {policy.mode!r} policy has no nominal controller to compare with",
+        raise UserError(f"{path}: a {policy.mode!r} policy has no nominal controller to compare with",
                         hint="evaluate compares residual policies with a = 0; use `reflexdsl walk --policy`",
                         exit_code=1)
+    return policy
+
+
+def _residual_env(args, policy):
+    """The residual env the comparison runs in, from the policy's training settings and the options; fills
+    args.speed and args.noise. Returns (env, the settings as recorded in --json)."""
     config = policy.config
     topology = config["topology"]
     params = args.params or config["params"]
@@ -65,25 +149,22 @@ def run(args) -> int:
     env = make_walker_env("residual", topology, params, args.speed, args.duration, pushes, weakness, None,
                           args.noise, swap_legs=legs == "left", random_swap=legs == "random")
     if env.action_space.shape != (policy.act_dim,):
+        env.close()
         raise UserError(f"{args.policy}: the policy gives {policy.act_dim} actions, the env expects "
                         f"{env.action_space.shape[0]}", exit_code=1)
-    try:
-        episodes, summary = compare_with_nominal(policy, env, range(args.first_seed, args.first_seed + args.episodes),
-                                                 args.speed)
-    finally:
-        env.close()
-    print(f"policy   {args.policy} (step {config['step']})")
-    print(f"walker   {topology}  params {params}  target {args.speed:.2f} m/s, {args.duration:g} s episodes, "
-          f"start noise {args.noise[0]:g} rad / {args.noise[1]:g} rad/s, {legs} leg in stance")
-    print(_table(episodes, summary))
-    if args.json:
-        write_json_atomic(args.json, {"policy": str(args.policy), "step": config["step"], "topology": topology,
-                                      "params": params, "speed": args.speed, "duration_s": args.duration,
-                                      "noise": list(args.noise), "legs": legs,
-                                      "pushes": [vars(p) for p in pushes] if pushes else [],
-                                      "weakness": weakness, "episodes": episodes, "summary": summary})
-        print(f"wrote    {args.json}")
-    return 0
+    return env, {"topology": topology, "params": params, "speed": args.speed, "duration_s": args.duration,
+                 "noise": list(args.noise), "legs": legs, "pushes": [vars(p) for p in pushes] if pushes else [],
+                 "weakness": weakness}
+
+
+def _seeds(args) -> range:
+    return range(args.first_seed, args.first_seed + args.episodes)
+
+
+def _describe(setting: dict, args) -> str:
+    return (f"walker   {setting['topology']}  params {setting['params']}  target {args.speed:.2f} m/s, "
+            f"{args.duration:g} s episodes, start noise {args.noise[0]:g} rad / {args.noise[1]:g} rad/s, "
+            f"{setting['legs']} leg in stance")
 
 
 def compare_with_nominal(policy, env, seeds, target: float, nominal: list[dict] | None = None) -> tuple[list[dict], dict]:

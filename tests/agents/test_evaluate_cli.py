@@ -23,7 +23,7 @@ def runs(tmp_path_factory):
     """A residual run whose actor never learned (critic warm-up all along: a = 0 exactly) and a direct run."""
     root = tmp_path_factory.mktemp("evaluate")
     assert main(["train", "--mode", "residual", *QUICK, "--steps", "200", "--set", "mpo.actor_delay_steps=10000",
-                 "--env-kwarg", "position_noise=0.01", "--env-kwarg", "velocity_noise=0.05",
+                 "--checkpoint-every", "100", "--keep-checkpoints", "0", "--env-kwarg", "position_noise=0.01", "--env-kwarg", "velocity_noise=0.05",
                  "--env-kwarg", "random_swap=true", "--out", str(root / "residual")]) == 0
     assert main(["train", "--mode", "direct", *QUICK, "--steps", "40", "--out", str(root / "direct")]) == 0
     return root
@@ -97,3 +97,33 @@ def test_the_shipped_policy_reproduces_its_recorded_nominal_start_result(tmp_pat
         assert got[who]["survived"] == recorded[who]["survived"] == 1
         assert got[who]["return"] == pytest.approx(recorded[who]["return"], rel=1e-9)
         assert got[who]["speed_error"] == pytest.approx(recorded[who]["speed_error"], rel=1e-6)
+
+
+def test_checkpoints_compares_every_checkpoint_on_validation_starts(runs, tmp_path, capsys):
+    """Both checkpoints of the untrained run are a = 0 exactly, so neither earns more than a = 0 and none is
+    chosen; the starts are the trainer's evaluation starts unless --first-seed says otherwise."""
+    from reflexdsl.agents.checkpoint import list_checkpoints
+
+    steps = [step for step, _ in list_checkpoints(runs / "residual")]
+    assert len(steps) == 2
+    out = tmp_path / "choice.json"
+    assert main(["evaluate", str(runs / "residual"), "--checkpoints", "--episodes", "2", "--duration", "1",
+                 "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert f"2 checkpoints from step {steps[0]}" in text and "no checkpoint survives every start and beats a = 0" in text
+    report = json.loads(out.read_text())
+    assert [row["step"] for row in report["checkpoints"]] == steps and report["chosen"] is None
+    assert report["seeds"] == [1_000_000, 1_000_001]
+    assert all(row["return"] == report["nominal"]["return"] and not row["qualifies"] for row in report["checkpoints"])
+    assert main(["evaluate", str(runs / "residual"), "--checkpoints", "--episodes", "1", "--duration", "1",
+                 "--from-step", str(steps[1]), "--first-seed", "7"]) == 0
+    assert f"1 checkpoint from step {steps[1]}, starts 7..7" in capsys.readouterr().out
+
+
+def test_checkpoints_bad_inputs(runs, capsys):
+    ckpt = str(sorted((runs / "residual" / "checkpoints").iterdir())[-1])
+    fails(capsys, ["evaluate", ckpt, "--checkpoints"], 1, "--checkpoints needs a run folder")
+    fails(capsys, ["evaluate", str(runs / "residual"), "--checkpoints", "--from-step", "900"], 1,
+          "no checkpoint at or after step 900", "--keep-checkpoints 0")
+    fails(capsys, ["evaluate", str(runs / "direct"), "--checkpoints", "--duration", "1"], 1,
+          "'direct' policy has no nominal controller")
