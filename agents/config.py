@@ -13,6 +13,9 @@ from typing import Any
 # how the minibatch updates interleave with the env steps (agents/trainer.py's docstring); a run option, kept
 # here because this module loads without torch (the CLI builds its --schedule choices from it)
 SCHEDULES = ("rounds", "spread", "overlap")
+# evaluation episode e of a run with seed S starts from reset(seed=S + EVAL_SEED_OFFSET + e): never a training
+# seed; `reflexdsl evaluate --checkpoints` draws its validation starts from the same range (torch-free here too)
+EVAL_SEED_OFFSET = 1_000_000
 
 
 @dataclass

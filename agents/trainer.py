@@ -41,7 +41,7 @@ from tqdm import tqdm
 from reflexdsl.fileio import write_json_atomic
 
 from . import checkpoint as ckpt
-from .config import HyperParameters
+from .config import EVAL_SEED_OFFSET, HyperParameters
 from .dep import DEP, DEPSwitch
 from .environments import (
     LENGTHS_BLOCK,
@@ -58,7 +58,6 @@ from .logger import RunLogger
 from .mpo import MPO
 from .replay import ReplayBuffer
 
-EVAL_SEED_OFFSET = 1_000_000  # evaluation envs never share a seed with training envs
 RECENT_EPISODES = 10
 
 
@@ -201,10 +200,9 @@ class Trainer:
         self.rng.bit_generator.state = payload["rng"]
         if payload.get("noise") is not None:  # the envs start new episodes, so the noise starts afresh
             self.noise_rng.bit_generator.state = payload["noise"]["rng"]
-        if self.overlap:
-            self.acting_actor.load_state_dict(self.agent.actor.state_dict())
-            if payload.get("acting_generator") is not None:
-                self.acting_generator.set_state(payload["acting_generator"])
+        self._refresh_acting_actor()
+        if self.overlap and payload.get("acting_generator") is not None:
+            self.acting_generator.set_state(payload["acting_generator"])
         if self.dep is not None:
             self.dep.load_state_dict(payload["dep"])
             self.switch.load_state_dict(payload["switch"])
@@ -221,9 +219,9 @@ class Trainer:
         trained policy under another reward, speed or scenario. The optimizers start afresh with this run's
         learning rates; counters, replay and exploration are this run's own, so steps_before_batches and
         actor_delay_steps apply again and give the critic time to learn the new returns first."""
-        source = payload.get("env", {})
-        if source.get("mode") != self.spec.mode:
-            raise ValueError(f"it was trained in mode {source.get('mode')}, this run is {self.spec.mode}")
+        mode = payload["env"]["mode"]
+        if mode != self.spec.mode:
+            raise ValueError(f"it was trained in mode {mode}, this run is {self.spec.mode}")
         if (payload["obs_dim"], payload["act_dim"]) != (self.obs_dim, self.act_dim):
             raise ValueError(f"it has {payload['obs_dim']} observations and {payload['act_dim']} actions, this "
                              f"env {self.obs_dim} and {self.act_dim}")
@@ -233,6 +231,10 @@ class Trainer:
             self.agent.load_learned_state(payload["agent"])
         except (RuntimeError, KeyError, TypeError) as exc:  # networks of another shape (--set mpo.hidden_sizes)
             raise ValueError(f"its networks do not fit this run's: {str(exc).splitlines()[0]}") from None
+        self._refresh_acting_actor()
+
+    def _refresh_acting_actor(self) -> None:
+        """"overlap": act with the agent's current actor from now on (no-op for the other schedules)."""
         if self.overlap:
             self.acting_actor.load_state_dict(self.agent.actor.state_dict())
 
@@ -435,7 +437,7 @@ class Trainer:
         self.update_stats = {key: value / count for key, value in totals.items()}
         self.timers.update_background += wall
         self.timers.update_cpu += cpu
-        self.acting_actor.load_state_dict(self.agent.actor.state_dict())
+        self._refresh_acting_actor()
 
     def _spread_updates(self, new_steps: int) -> float:
         """Run the minibatches earned by the steps so far (before this vector step's transitions)."""

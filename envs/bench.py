@@ -296,8 +296,8 @@ def _breakdown(env, raw_rate: float, clock, number: int) -> None:
         "other sensors (rest of _read_sensors)": max(0.0, us(walker._read_sensors) - muscle - feet),
         "health + fall checks": us(lambda: (walker._healthy(), walker.fallen())),
         "observation / frame_skip": us(env._observation, per_env_step),
-        "reward terms / frame_skip": us(lambda: env._reward_terms(walker.excitation), per_env_step),
-        "info dict / frame_skip": us(lambda: env._info({}), per_env_step),
+        "reward terms / frame_skip": us(lambda: env._reward_terms(walker.excitation, *walker.com()), per_env_step),
+        "info dict / frame_skip": us(lambda: env._info({}, *walker.com()), per_env_step),
     }
     overhead = sum(pieces.values())
     print()

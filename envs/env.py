@@ -141,10 +141,11 @@ class H0918WalkEnv(gym.Env):
         self._steps = 0
         self._delta_p[:] = 0.0
         self._prev_delta_p[:] = 0.0
-        self._distance_start = float(self.walker.com()[0][0])
+        com, comv = self.walker.com()
+        self._distance_start = float(com[0])
         if self._com_x is not None:
             self._com_x[:] = self._distance_start
-        return self._observation(), self._info({})
+        return self._observation(), self._info({}, com, comv)
 
     def step(self, action):
         walker = self.walker
@@ -170,23 +171,23 @@ class H0918WalkEnv(gym.Env):
         error = walker.error
         terminated = not alive
         truncated = (not terminated) and self._steps >= self._max_steps
+        com, comv = walker.com()  # read once for the reward and the info
         if error is not None:
             obs = self._obs.copy()  # the last good observation
             terms = {t: 0.0 for t in TERMS}
         else:
             obs = self._observation()
-            terms = self._reward_terms(prev_excitation)
+            terms = self._reward_terms(prev_excitation, com, comv)
         reward = float(sum(terms.values()))
-        info = self._info(terms)
+        info = self._info(terms, com, comv)
         if terminated:
             info["stop_reason"] = walker.stop_reason()
         if error is not None:
             info["error"] = error
         return obs, reward, terminated, truncated, info
 
-    def _reward_terms(self, prev_excitation: np.ndarray) -> dict[str, float]:
+    def _reward_terms(self, prev_excitation: np.ndarray, com: np.ndarray, comv: np.ndarray) -> dict[str, float]:
         w = self.walker
-        com, comv = w.com()
         d, h = w.data, w.h
         return reward_terms(
             self.weights, vx=float(comv[0]), target_speed=self.target_speed, contact_load=w.contact_load(),
@@ -206,9 +207,8 @@ class H0918WalkEnv(gym.Env):
         span = min(self._steps, window)
         return (x - ring[(self._steps - span) % ring.shape[0]]) / (span * self.step_dt)
 
-    def _info(self, terms: dict[str, float]) -> dict[str, Any]:
+    def _info(self, terms: dict[str, float], com: np.ndarray, comv: np.ndarray) -> dict[str, Any]:
         w = self.walker
-        com, comv = w.com()
         info: dict[str, Any] = {f"reward/{k}": v for k, v in terms.items()}
         info.update(time=w.time, speed=float(comv[0]), com_height=float(com[1]),
                     distance=float(com[0]) - self._distance_start,

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from reflexdsl.agents import load_policy
+from reflexdsl.agents.evaluation import run_episode
 from reflexdsl.envs import make
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -18,16 +19,14 @@ POLICY = ROOT / "policies" / "residual_h0918_rs2_speed1.2"
 
 
 def walk(env, act) -> tuple[dict, np.ndarray]:
-    """One episode from the nominal initial state; the info of its last step and every action taken."""
-    obs, info = env.reset(seed=0)
-    actions, total, done = [], 0.0, False
-    while not done:
-        action = act(obs)
-        obs, reward, terminated, truncated, info = env.step(action)
-        actions.append(action)
-        total += reward
-        done = terminated or truncated
-    return {**info, "return": total, "fell": terminated}, np.array(actions)
+    """One episode from the nominal initial state (agents.evaluation.run_episode) and every action taken."""
+    actions = []
+
+    def recorded(obs):
+        actions.append(act(obs))
+        return actions[-1]
+
+    return run_episode(env, recorded, seed=0), np.array(actions)
 
 
 def main() -> int:
@@ -49,10 +48,11 @@ def main() -> int:
         p0, lam = np.asarray(kernel.residual_nominal), kernel.residual_scale
     finally:
         env.close()
-    for label, (info, _) in results.items():
+    for label, (run, _) in results.items():
+        info = run["info"]
         speed = info["distance"] / info["time"]
-        print(f"{label:>16}: {'fell' if info['fell'] else 'walked'} {info['time']:.2f} s at {speed:.3f} m/s, "
-              f"return {info['return']:.1f}")
+        print(f"{label:>16}: {'fell' if run['fell'] else 'walked'} {info['time']:.2f} s at {speed:.3f} m/s, "
+              f"return {run['return']:.1f}")
     actions = results["policy"][1]
     print(f"the policy's reflex parameters over the walk (λ = {lam}):")
     for k, (slot, name) in enumerate(zip(slots, params, strict=True)):

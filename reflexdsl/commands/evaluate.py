@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from reflexdsl.agents.config import EVAL_SEED_OFFSET
 from reflexdsl.errors import UserError
 from reflexdsl.fileio import write_json_atomic
 
@@ -17,8 +18,6 @@ EXAMPLES = """examples:
   reflexdsl evaluate runs/residual --noise 0 0 --episodes 1 --weakness soleus=0.83
   reflexdsl evaluate runs/ft6 --checkpoints --episodes 10 --from-step 40000   # choose a checkpoint on validation starts
 """
-
-VALIDATION_FIRST_SEED = 1_000_000  # the trainer's evaluation starts (agents.trainer.EVAL_SEED_OFFSET)
 
 
 def register(subparsers) -> None:
@@ -35,7 +34,7 @@ def register(subparsers) -> None:
     p.add_argument("--episodes", type=int, default=5, help="episodes per controller (default 5)")
     p.add_argument("--first-seed", type=int,
                    help=f"seed of the first episode's initial state (default 0; with --checkpoints "
-                        f"{VALIDATION_FIRST_SEED}, the trainer's own evaluation starts)")
+                        f"{EVAL_SEED_OFFSET}, the range the trainer's evaluations draw from: validation starts)")
     p.add_argument("--noise", type=float, nargs=2, metavar=("POS", "VEL"),
                    help="std of initial position (rad) and velocity (rad/s) noise (default: the policy's training "
                         "starts, else 0 0)")
@@ -55,7 +54,7 @@ def run(args) -> int:
     if args.episodes < 1:
         raise UserError(f"--episodes must be at least 1, got {args.episodes}")
     if args.first_seed is None:
-        args.first_seed = VALIDATION_FIRST_SEED if args.checkpoints else 0
+        args.first_seed = EVAL_SEED_OFFSET if args.checkpoints else 0
     if args.checkpoints:
         return _choose_checkpoint(args)
     policy = _residual_policy(args.policy)
@@ -93,13 +92,14 @@ def _choose_checkpoint(args) -> int:
     rows = []
     try:
         nominal = score_episodes(env, lambda obs: np.zeros(first.act_dim), seeds, args.speed)
+        n = _summarize(nominal)
         print(f"run      {run_dir}: {len(found)} checkpoint{'s' if len(found) > 1 else ''} from step {found[0][0]}, "
               f"starts {seeds.start}..{seeds.stop - 1}")
         print(_describe(setting, args))
         print(f"{'step':>8} {'survived':>8} {'speed err':>9} {'return':>8}   (a = 0 on the same starts below)")
         for step, path in found:
             _, summary = compare_with_nominal(_residual_policy(path), env, seeds, args.speed, nominal=nominal)
-            p, n = summary["policy"], summary["nominal"]
+            p = summary["policy"]
             ok = p["survived"] == p["episodes"] and p["return"] > n["return"]
             rows.append({"step": step, "checkpoint": str(path), "qualifies": ok, **p})
             print(f"{step:>8} {p['survived']:>5}/{p['episodes']} {p['speed_error']:>9.4f} {p['return']:>8.1f}"
