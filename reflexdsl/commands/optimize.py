@@ -36,6 +36,14 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=1, help="CMA seed (default 1)")
     p.add_argument("--episode", type=float, default=10.0, help="episode length while optimizing, s (default 10)")
     p.add_argument("--initial-states", type=int, default=3, help="initial states per candidate (default 3)")
+    p.add_argument("--perturbed-states", type=int, default=0,
+                   help="extra episodes per candidate from noisy starts with the residual slots perturbed, drawn "
+                        "anew each generation (default 0; needs --slot-offset and/or --slot-ou-std)")
+    p.add_argument("--slot-offset", type=float, default=0.0,
+                   help="constant offset ±A on one random residual slot in a perturbed episode (e.g. 0.2)")
+    p.add_argument("--slot-ou-std", type=float, default=0.0,
+                   help="stationary std of an Ornstein-Uhlenbeck a(t) on every slot in a perturbed episode")
+    p.add_argument("--slot-ou-tau", type=float, default=0.5, help="OU time constant, s (default 0.5)")
     p.add_argument("--init", help="start from this parameter file instead of the topology's literals")
     p.add_argument("--weights", help="JSON object overriding objective weights, e.g. '{\"grf\": 20}'")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint beside --out")
@@ -59,6 +67,17 @@ def run(args) -> int:
         raise UserError("--episode must be longer than 1 s")
     if args.initial_states < 1:
         raise UserError("--initial-states must be at least 1")
+    import math
+
+    for flag, value in (("--slot-offset", args.slot_offset), ("--slot-ou-std", args.slot_ou_std)):
+        if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+            raise UserError(f"{flag} must be a number in [0, 1] (a residual action), not {value}")
+    if not (math.isfinite(args.slot_ou_tau) and args.slot_ou_tau > 0):
+        raise UserError("--slot-ou-tau must be a positive number of seconds")
+    if args.perturbed_states < 0:
+        raise UserError("--perturbed-states must be 0 or more")
+    if args.perturbed_states and not (args.slot_offset or args.slot_ou_std):
+        raise UserError("--perturbed-states needs a perturbation", hint="add --slot-offset 0.2 and/or --slot-ou-std 0.2")
     weights = ObjectiveWeights()
     if args.weights:
         try:
@@ -73,6 +92,10 @@ def run(args) -> int:
                             duration_s=args.episode, n_initial_states=args.initial_states, init_params=args.init,
                             resume=args.resume)
     config.settings.weights = weights
+    config.settings.perturbed_states = args.perturbed_states
+    config.settings.slot_offset = args.slot_offset
+    config.settings.slot_ou_std = args.slot_ou_std
+    config.settings.slot_ou_tau_s = args.slot_ou_tau
     try:
         result = optimize(config, progress=not args.no_progress)
     except KeyboardInterrupt:
@@ -86,6 +109,6 @@ def run(args) -> int:
     print(f"generations   {state['generation']}  wall {state['wall_s']:.0f} s")
     print(f"best cost     {best['cost']:.3f}  ({', '.join(f'{k} {v:.2f}' for k, v in best['terms'].items())})")
     print(f"{config.validate_s:.0f} s check    {validated['choice']}: cost {choice['cost']:.3f}, "
-          f"survived {choice['survived']}/{config.n_initial_states}, speed {choice['speed']:.3f} m/s")
+          f"survived {choice['survived']}/{choice['episodes']}, speed {choice['speed']:.3f} m/s")
     print(f"wrote         {args.out}")
     return 0

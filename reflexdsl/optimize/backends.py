@@ -23,9 +23,9 @@ def _init_worker(topology_text: str, topology_name: str, settings: EpisodeSettin
     _worker_evaluator = Evaluator(topology_text, topology_name, settings, names)
 
 
-def _evaluate(x: np.ndarray) -> dict:
+def _evaluate(job: tuple[np.ndarray, int]) -> dict:
     assert _worker_evaluator is not None
-    return _worker_evaluator(x)
+    return _worker_evaluator(*job)
 
 
 class LocalBackend:
@@ -42,10 +42,10 @@ class LocalBackend:
             self._pool = context.Pool(workers, initializer=_init_worker,
                                       initargs=(topology_text, topology_name, settings, names))
 
-    def map(self, xs: list[np.ndarray]) -> list[dict]:
+    def map(self, xs: list[np.ndarray], generation: int = 0) -> list[dict]:
         if self._pool is None:
-            return [self._evaluator(x) for x in xs]
-        return self._pool.map(_evaluate, xs, chunksize=1)
+            return [self._evaluator(x, generation) for x in xs]
+        return self._pool.map(_evaluate, [(x, generation) for x in xs], chunksize=1)
 
     def close(self) -> None:
         if self._pool is not None:
@@ -71,11 +71,11 @@ class RayBackend:
         self.actors = [remote.remote(topology_text, topology_name, settings, names) for _ in range(workers)]
         self.workers = workers
 
-    def map(self, xs: list[np.ndarray]) -> list[dict]:
+    def map(self, xs: list[np.ndarray], generation: int = 0) -> list[dict]:
         from ray.util import ActorPool
 
         pool = ActorPool(self.actors)
-        return list(pool.map(lambda actor, x: actor.__call__.remote(x), xs))
+        return list(pool.map(lambda actor, x: actor.__call__.remote(x, generation), xs))
 
     def close(self) -> None:
         for actor in self.actors:

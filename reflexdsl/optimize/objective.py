@@ -34,6 +34,8 @@ class ObjectiveWeights:
     pitch: float = 50.0  # × mean over time of (pelvis tilt − target_pitch)² (rad²)
     target_pitch: float = -0.105
     settle_s: float = 2.0  # speed is measured after this much time
+    slot_activity: float = 0.0  # × Σ_slots [slot_min_share − active share of the slot's terms]_+ (off by default)
+    slot_min_share: float = 0.2  # a slot's terms should be active in at least this share of their group's time
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -48,6 +50,19 @@ class EpisodeSettings:
     velocity_noise: float = 0.1  # rad/s and m/s
     noise_seed: int = 12345
     weights: ObjectiveWeights = field(default_factory=ObjectiveWeights)
+    # Robustness to a residual policy's exploration: `perturbed_states` extra episodes per candidate, each from a
+    # noisy start with the residual slots perturbed, drawn anew every generation (the same for every candidate
+    # of a generation).  Constant offsets put ±slot_offset on one random slot; the Ornstein–Uhlenbeck a(t) has
+    # stationary std slot_ou_std and time constant slot_ou_tau_s on every slot.  With both, episodes alternate.
+    perturbed_states: int = 0
+    slot_offset: float = 0.0
+    slot_ou_std: float = 0.0
+    slot_ou_tau_s: float = 0.5
+
+    def as_dict(self) -> dict:
+        out = asdict(self)
+        out.pop("weights")
+        return out
 
 
 @dataclass
@@ -97,11 +112,71 @@ def initial_states(settings: EpisodeSettings, offsets: dict[str, float], pelvis_
     return states
 
 
-def run_episode(walker, init, settings: EpisodeSettings) -> dict:
-    """Simulate one episode and return its cost terms and summary (nothing recorded per step)."""
+@dataclass
+class SlotPerturbation:
+    """A residual action for every control step of one episode: a constant offset or an OU process."""
+
+    kind: str  # "offset" | "ou"
+    slot: int = -1  # the slot a constant offset is on
+    amplitude: float = 0.0  # the offset, or the OU stationary std
+    seed: int = 0
+
+    def actions(self, n_steps: int, n_slots: int, dt: float, tau_s: float) -> np.ndarray:
+        a = np.zeros((n_steps, n_slots))
+        if self.kind == "offset":
+            a[:, self.slot] = self.amplitude
+            return a
+        rng = np.random.default_rng(self.seed)
+        decay = math.exp(-dt / tau_s)
+        kick = self.amplitude * math.sqrt(1.0 - decay * decay)
+        state = rng.normal(0.0, self.amplitude, n_slots)
+        for step in range(n_steps):
+            a[step] = state
+            state = decay * state + kick * rng.normal(0.0, 1.0, n_slots)
+        return np.clip(a, -1.0, 1.0)
+
+
+def perturbed_episodes(settings: EpisodeSettings, offsets: dict[str, float], pelvis_height_offset: float,
+                       n_slots: int, generation: int):
+    """The generation's `perturbed_states` (initial state, slot perturbation) pairs, the same for every candidate."""
+    from reflexdsl.envs.model import COORDINATES
+    from reflexdsl.envs.walker import InitialState
+
+    kinds = [k for k, on in (("offset", settings.slot_offset > 0), ("ou", settings.slot_ou_std > 0)) if on]
+    if not kinds or n_slots == 0:
+        return []
+    out = []
+    for k in range(settings.perturbed_states):
+        rng = np.random.default_rng([settings.noise_seed, generation, k])
+        perturbed = dict(offsets)
+        for c in INIT_OFFSET_COORDINATES:
+            perturbed[c] = perturbed.get(c, 0.0) + float(rng.normal(0.0, settings.position_noise))
+        velocity = dict(zip(COORDINATES, rng.normal(0.0, settings.velocity_noise, 9), strict=True))
+        init = InitialState(perturbed, pelvis_height_offset, velocity_offsets=velocity)
+        kind = kinds[k % len(kinds)]
+        if kind == "offset":
+            sign = 1.0 if rng.random() < 0.5 else -1.0
+            perturbation = SlotPerturbation("offset", int(rng.integers(n_slots)), sign * settings.slot_offset)
+        else:
+            perturbation = SlotPerturbation("ou", amplitude=settings.slot_ou_std, seed=int(rng.integers(2**31)))
+        out.append((init, perturbation))
+    return out
+
+
+def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPerturbation | None = None) -> dict:
+    """Simulate one episode and return its cost terms and summary (the kernel's inputs are kept only when the
+    slot-activity term is on)."""
     w = settings.weights
     walker.reset(init, settings.target_speed)
     n_steps = int(round(settings.duration_s / walker.control_dt))
+    kernel = walker.kernel
+    n_slots = len(kernel.residual_names)
+    actions = (perturbation.actions(n_steps, n_slots, walker.control_dt, settings.slot_ou_tau_s)
+               if perturbation is not None else None)
+    record = w.slot_activity > 0 and n_slots > 0
+    if record:
+        sensors = {key: np.zeros((n_steps, value.size)) for key, value in walker.sensors.items()}
+        phases = np.zeros((n_steps, 2), dtype=np.intp)
     settle_steps = int(round(w.settle_s / walker.control_dt))
     window_steps = int(round(1.0 / walker.control_dt))
     volume = walker.h.muscles.max_isometric_force * walker.h.muscles.optimal_fiber_length
@@ -115,7 +190,12 @@ def run_episode(walker, init, settings: EpisodeSettings) -> dict:
     steps = 0
     alive = True
     for step in range(n_steps):
-        alive = walker.control_step()
+        if record:
+            for key, value in walker.sensors.items():
+                sensors[key][step] = value.ravel()
+        alive = walker.control_step(None if actions is None else actions[step])
+        if record:
+            phases[step] = walker.phase[0]
         steps += 1
         if not alive:
             break
@@ -152,10 +232,24 @@ def run_episode(walker, init, settings: EpisodeSettings) -> dict:
         "joint_limit": w.joint_limit * limit / n,
         "pitch": w.pitch * pitch / n,
     }
+    if record:
+        terms["slot_activity"] = w.slot_activity * slot_silence(
+            kernel, {k: v[:steps] for k, v in sensors.items()}, phases[:steps],
+            None if actions is None else actions[:steps], w.slot_min_share)
     if not all(math.isfinite(v) for v in terms.values()):
         terms = {k: (v if math.isfinite(v) else 1e3) for k, v in terms.items()}
     return {"cost": float(sum(terms.values())), "terms": terms, "time": t_end, "survived": bool(survived),
             "speed": float(mean_speed), "error": walker.error}
+
+
+def slot_silence(kernel, sensors, phases, actions, min_share: float) -> float:
+    """Σ over slots of how far the share of group time in which the slot's terms are active falls short of
+    `min_share` (0 when every slot is alive)."""
+    from reflexdsl.lang.activity import active_share, sensor_rows, slot_terms, trace_terms
+
+    plan = kernel.plan
+    trace = trace_terms(plan, kernel.params, sensor_rows(plan, sensors), phases, actions)
+    return float(sum(max(0.0, min_share - active_share(trace, cols)) for cols in slot_terms(plan)))
 
 
 class Evaluator:
@@ -173,15 +267,22 @@ class Evaluator:
         if self.space.names != space_names:
             raise ValueError("worker search space differs from the driver's")
 
-    def __call__(self, x: np.ndarray) -> dict:
+    def __call__(self, x: np.ndarray, generation: int = 0) -> dict:
         params, offsets, height = self.space.split(x)
         self.kernel.params = params
         episodes = []
         for init in initial_states(self.settings, offsets, height):
             episodes.append(run_episode(self.walker, init, self.settings))
+        n_plain = len(episodes)
+        n_slots = len(self.kernel.residual_names)
+        for init, perturbation in perturbed_episodes(self.settings, offsets, height, n_slots, generation):
+            episodes.append(run_episode(self.walker, init, self.settings, perturbation))
         cost = float(np.mean([e["cost"] for e in episodes]))
         terms = {k: float(np.mean([e["terms"][k] for e in episodes])) for k in episodes[0]["terms"]}
         return {"cost": cost, "terms": terms, "survived": sum(e["survived"] for e in episodes),
+                "survived_plain": sum(e["survived"] for e in episodes[:n_plain]),
+                "survived_perturbed": sum(e["survived"] for e in episodes[n_plain:]),
+                "episodes": len(episodes), "n_plain": n_plain,
                 "speed": float(np.mean([e["speed"] for e in episodes])),
                 "sim_time": float(sum(e["time"] for e in episodes)),
                 "min_time": float(min(e["time"] for e in episodes))}

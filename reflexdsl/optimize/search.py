@@ -130,7 +130,7 @@ def optimize(config: OptimizeConfig, progress=True) -> dict:
             t0 = time.perf_counter()
             zs = es.ask()
             xs = [to_x(z) for z in zs]
-            results = backend.map(xs)
+            results = backend.map(xs, state["generation"])
             costs = [r["cost"] for r in results]
             es.tell(zs, costs)
             wall = time.perf_counter() - t0
@@ -143,7 +143,9 @@ def optimize(config: OptimizeConfig, progress=True) -> dict:
             sim = sum(r["sim_time"] for r in results)
             row = {"generation": state["generation"], "best": float(costs[k]), "median": float(np.median(costs)),
                    "best_so_far": float(state["best"]["cost"]), "speed_of_best": results[k]["speed"],
-                   "survivors": int(sum(r["survived"] == settings.n_initial_states for r in results)),
+                   "survivors": int(sum(r["survived"] == r["episodes"] for r in results)),
+                   "perturbed_survived": int(sum(r["survived_perturbed"] for r in results)),
+                   "perturbed_episodes": int(sum(r["episodes"] - r["n_plain"] for r in results)),
                    "sigma": float(es.sigma), "sim_per_wall": sim / wall, "wall_s": wall}
             state["history"].append(row)
             _write_log(config.log_path, state["history"])
@@ -229,6 +231,7 @@ def _write_result(config, topo, kernel, space: SearchSpace, state: dict, validat
             "method": "CMA-ES (cma library)", "generations": state["generation"],
             "popsize": int(state["es"].popsize), "sigma0": config.sigma, "seed": config.seed,
             "episode_s": config.duration_s, "initial_states": config.n_initial_states,
+            "episode_settings": config.settings.as_dict(),
             "wall_time_s": round(state["wall_s"], 1), "best_cost": best.get("cost"),
             "cost_terms": best.get("terms"), "objective_weights": config.settings.weights.as_dict(),
             "start": config.init_params or "topology literals", "backend": config.backend,
