@@ -1,10 +1,11 @@
 # Two entry points for a fresh machine: `make demo` and `make test`. Both create .venv and install.
+# `make test-fast` skips the few slow tests while developing.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint install clean
+.PHONY: demo test test-fast lint install clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -25,6 +26,10 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check reflexdsl envs agents tests examples
 	MUJOCO_GL=egl $(BIN)/pytest
+
+# the development loop: everything but the tests marked `slow` (pyproject.toml lists the marker)
+test-fast: $(STAMP)
+	MUJOCO_GL=egl $(BIN)/pytest -m "not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check reflexdsl envs agents tests examples

@@ -1,7 +1,8 @@
 """Every MPO and DEP hyperparameter in one place, with the reference values (depRL's H0918 walk config).
 
 The defaults are what depRL trains sconegym's H0918 walker with (vendored tonic MPO, no `mpo_args`),
-from ../shared/reference/sconegym_deprl.md §2–3. Where we deviate, the field's comment says why.
+listed with their depRL sources in docs/TRAINING.md ("MPO as implemented", "DEP"). Where we deviate, the
+field's comment says why.
 """
 
 from __future__ import annotations
@@ -10,12 +11,20 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-# how the minibatch updates interleave with the env steps (agents/trainer.py's docstring); a run option, kept
-# here because this module loads without torch (the CLI builds its --schedule choices from it)
-SCHEDULES = ("rounds", "spread", "overlap")
+# what the agents train on (agents/environments.py): the walker, with the policy acting on the residual slots or
+# on the excitations (direct; dep: direct, partly driven by DEP), or any Gymnasium env. Here, torch-free, for the
+# CLI's choices
+WALKER_MODES = ("residual", "direct", "dep")
+MODES = (*WALKER_MODES, "gym")
+# how the minibatch updates interleave with the env steps (agents/schedules.py); a run option, kept here because
+# this module loads without torch (the CLI builds its --schedule choices from it)
+SCHEDULES = ("rounds", "overlap")
 # evaluation episode e of a run with seed S starts from reset(seed=S + EVAL_SEED_OFFSET + e): never a training
 # seed; `reflexdsl evaluate --checkpoints` draws its validation starts from the same range (torch-free here too)
 EVAL_SEED_OFFSET = 1_000_000
+# options measured not to help and removed (git tag options-before-cleanup has them), with the value that kept
+# them off: saved runs and the shipped policy name them, and load as before when they were off
+RETIRED_MPO_OPTIONS = {"exploration_correlation": 0.0, "bf16_target_values": False}
 
 
 @dataclass
@@ -26,10 +35,6 @@ class MPOConfig:
     max_std: float = 1.0
     init_mean_scale: float = 1.0  # scale of the actor's mean head at init (residual mode: 0, start exactly at a = 0)
     init_std: float | None = None  # initial action std (None: whatever softplus of the random head gives)
-    # temporally correlated exploration (ours; 0 = the reference's independent samples): each env's training
-    # noise follows z <- rho z + sqrt(1 - rho^2) eps, so every action is still a sample of the policy's
-    # Gaussian but deviations persist for ~1/(1 - rho) steps; z is redrawn at each episode start
-    exploration_correlation: float = 0.0
     # observation normalizer: running mean/std, std floored; applied to actor AND critic inputs
     # (the reference normalizes only the critic, by accident of a positional argument; see docs/TRAINING.md)
     normalize_actor: bool = True
@@ -67,9 +72,6 @@ class MPOConfig:
     init_log_alpha_mean: float = 1.0
     init_log_alpha_std: float = 10.0
     min_log_dual: float = -18.0
-    # bf16 autocast for the two no-grad target-network passes over N sampled actions (most of an update's
-    # cost). Off by default: bf16 rounds Q values (measured on Pendulum: ~12% of their per-state spread)
-    bf16_target_values: bool = False
 
     def __post_init__(self) -> None:
         self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
@@ -135,8 +137,6 @@ class HyperParameters:
                              "must be >= 0")
         if mpo.max_std < mpo.min_std:
             raise ValueError("mpo.max_std must be >= mpo.min_std")
-        if not 0 <= mpo.exploration_correlation < 1:
-            raise ValueError(f"mpo.exploration_correlation must lie in [0, 1), got {mpo.exploration_correlation}")
         if not 0 <= dep.intervention_proba <= 1:
             raise ValueError(f"dep.intervention_proba must lie in [0, 1], got {dep.intervention_proba}")
         if dep.buffer_size < dep.tau + dep.time_dist + 1:
@@ -147,7 +147,13 @@ class HyperParameters:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> HyperParameters:
-        return cls(mpo=MPOConfig(**data.get("mpo", {})), dep=DEPConfig(**data.get("dep", {})))
+        """TypeError (as for any unknown field) when a saved run used a retired option."""
+        mpo = dict(data.get("mpo", {}))
+        for name, off in RETIRED_MPO_OPTIONS.items():
+            if name in mpo and mpo.pop(name) != off:
+                raise TypeError(f"it was trained with mpo.{name}, which this version no longer has "
+                                "(git tag options-before-cleanup does)")
+        return cls(mpo=MPOConfig(**mpo), dep=DEPConfig(**data.get("dep", {})))
 
     def override(self, assignment: str) -> None:
         """Apply one `SECTION.NAME=VALUE` (e.g. `mpo.batch_size=100`), converting VALUE to the field's type."""

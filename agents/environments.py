@@ -15,10 +15,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-WALKER_MODES = ("residual", "direct", "dep")
-MODES = (*WALKER_MODES, "gym")
+from reflexdsl.envs.observation import OBS_BLOCKS
+
 WALKER_STEP_S = 0.025  # one walker env step = five 5-ms reflex control steps
-LENGTHS_BLOCK = slice(0, 18)  # the walker observation starts with the 18 normalized fiber lengths (DEP's sensor)
+LENGTHS_BLOCK = OBS_BLOCKS["fiber_length"]  # the 18 normalized fiber lengths: DEP's sensor
 
 
 @dataclass
@@ -61,11 +61,8 @@ def make_env(spec: EnvSpec) -> gym.Env:
     """One env; seed it through `reset(seed=...)`, the Gymnasium way."""
     if spec.mode == "gym":
         return gym.make(spec.env_id, **spec.env_kwargs)
-    from reflexdsl import envs
+    from reflexdsl.envs import make  # here, so that gym mode never loads the walker (MuJoCo, the compiler)
 
-    make = getattr(envs, "make", None)
-    if make is None:
-        raise RuntimeError("reflexdsl.envs.make is not available in this checkout")
     return make(spec.walker_mode, topology=spec.topology, params=spec.params, target_speed=spec.speed,
                 **spec.env_kwargs)
 

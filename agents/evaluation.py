@@ -13,16 +13,19 @@ import numpy as np
 
 
 def run_episode(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], seed: int,
-                max_steps: int | None = None) -> dict:
+                max_steps: int | None = None, before_step: Callable[[int], None] | None = None) -> dict:
     """One episode from `reset(seed=seed)`: its return, length, whether it fell (terminated), the mean of
     info["speed"] per step (None if the env does not report it), the sum of each info["reward/<term>"], and
-    the info dicts of the reset and of the last step."""
+    the info dicts of the reset and of the last step. `before_step(k)` runs before step k (0, 1, ...), e.g. to
+    render a video frame of the state the action is chosen in."""
     obs, reset_info = env.reset(seed=seed)
     info = reset_info
     total, length, speed_sum, speed_count = 0.0, 0, 0.0, 0
     terms: dict[str, float] = {}
     terminated = False
     while True:
+        if before_step is not None:
+            before_step(length)
         obs, reward, terminated, truncated, info = env.step(act(obs))
         total += float(reward)
         length += 1
@@ -37,6 +40,14 @@ def run_episode(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], seed: int
     return {"return": total, "length": length, "fell": bool(terminated),
             "speed": speed_sum / speed_count if speed_count else None, "terms": terms,
             "reset_info": reset_info, "info": info}
+
+
+def walk_outcome(env: gym.Env, run: dict) -> dict:
+    """What a walker episode (`run` from `run_episode`) achieved: time survived (s), distance the COM moved
+    from the reset (m) and mean speed (distance / time survived)."""
+    survived = env.unwrapped.walker.time
+    distance = run["info"]["distance"] - run["reset_info"]["distance"]
+    return {"survived_s": survived, "distance": distance, "speed": distance / max(survived, 1e-9)}
 
 
 def run_episodes(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int,

@@ -14,7 +14,6 @@ The loss pieces are module-level functions so the tests can check each against i
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import math
 
@@ -104,17 +103,14 @@ class MPO:
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, deterministic: bool = False, actor: nn.Module | None = None,
-            generator: torch.Generator | None = None, noise: np.ndarray | None = None) -> np.ndarray:
+            generator: torch.Generator | None = None) -> np.ndarray:
         """Actions in the policy's space [-1, 1]^k (samples may leave it) for a batch of observations.
         `actor`/`generator` replace the agent's own (the "overlap" schedule acts with a snapshot of the
-        actor and its own generator while a background thread updates the agent); `noise` (standard
-        normal, shaped like the actions) replaces the generator's draw (correlated exploration)."""
+        actor and its own generator while a background thread updates the agent)."""
         obs_t = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
         mean, std = (actor or self.actor)(self.actor_input(obs_t))
         if deterministic:
             return mean.numpy()
-        if noise is not None:
-            return (mean + std * torch.as_tensor(noise, dtype=torch.float32)).numpy()
         noise = torch.randn(mean.shape, generator=generator or self.generator)
         return (mean + std * noise).numpy()
 
@@ -142,8 +138,7 @@ class MPO:
             next_norm = self.normalizer(next_obs)
             mean, std = self.target_actor(next_norm if config.normalize_actor else next_obs)
             next_actions = self._sample(mean, std, config.critic_target_samples)
-            with self._target_precision():
-                next_values = self.target_critic(next_norm, next_actions).float().mean(dim=0)
+            next_values = self.target_critic(next_norm, next_actions).mean(dim=0)
             targets = rewards + discounts * next_values
         values = self.critic(self.normalizer(obs), actions)
         loss = nn.functional.mse_loss(values, targets)
@@ -161,8 +156,7 @@ class MPO:
             actor_in = obs_norm if config.normalize_actor else obs
             target_mean, target_std = self.target_actor(actor_in)
             actions = self._sample(target_mean, target_std, config.action_samples)  # (N, B, A)
-            with self._target_precision():
-                values = self.target_critic(obs_norm, actions).float()  # (N, B)
+            values = self.target_critic(obs_norm, actions)  # (N, B)
 
         temperature = positive(self.log_temperature)
         weights, temperature_loss = e_step(values, temperature, config.epsilon)
@@ -194,11 +188,6 @@ class MPO:
                 "actor/kl_mean": kl_mean.mean().item(), "actor/kl_std": kl_std.mean().item(),
                 "actor/std": std.mean().item(), "dual/temperature": temperature.item(),
                 "dual/alpha_mean": alpha_mean.mean().item(), "dual/alpha_std": alpha_std.mean().item()}
-
-    def _target_precision(self):
-        if self.config.bf16_target_values:
-            return torch.autocast("cpu", dtype=torch.bfloat16)
-        return contextlib.nullcontext()
 
     @torch.no_grad()
     def update_targets(self) -> None:

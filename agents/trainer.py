@@ -1,20 +1,9 @@
-"""The training loop: K vectorized envs, one batched policy, MPO updates on the reference schedule,
-DEP mixing in "dep" mode, periodic deterministic evaluation, logs and checkpoints.
+"""The training loop: K vectorized envs, one batched policy, MPO updates on an update schedule
+(agents/schedules.py: "rounds", the reference, or "overlap"), DEP mixing in "dep" mode, periodic
+deterministic evaluation, logs and checkpoints.
 
-Step counting follows the reference: `steps` is transitions summed over all envs. Two schedules run
-the same number of minibatch updates, `batch_iterations` per `steps_between_batches` steps once
-`steps_before_batches` are collected, and commit the normalizer's statistics before each group of
-`batch_iterations`:
-- "rounds" (the reference): all of them at once, every `steps_between_batches` steps;
-- "spread": one at a time, as soon as the step count has earned it, run while the async env workers
-  compute the next step, so learning and simulation use both cores at once. Which minibatch runs
-  after which step depends only on step counts, so a seed still gives one trajectory.
-- "overlap": each group runs in a background thread while the envs go on stepping with a snapshot of
-  the actor taken when the previous group finished (so acting lags learning by one group). The group's
-  minibatches are drawn from the replay before the thread starts, and the snapshot is replaced only at
-  group starts, evaluations and checkpoints, so a seed still gives one trajectory.
-A checkpoint holds everything needed to
-continue from the same step: networks, targets, optimizers, duals, normalizer, counters, RNG states,
+Step counting follows the reference: `steps` is transitions summed over all envs. A checkpoint holds
+everything needed to continue from the same step: networks, targets, optimizers, duals, normalizer, counters, RNG states,
 DEP state and (optionally) the replay buffer. The envs themselves are not saved: a resumed run starts
 fresh episodes.
 """
@@ -22,13 +11,11 @@ fresh episodes.
 from __future__ import annotations
 
 import collections
-import copy
 import ctypes
 import dataclasses
 import json
 import math
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,11 +28,10 @@ from tqdm import tqdm
 from reflexdsl.fileio import write_json_atomic
 
 from . import checkpoint as ckpt
-from .config import EVAL_SEED_OFFSET, HyperParameters
+from .config import EVAL_SEED_OFFSET, WALKER_MODES, HyperParameters
 from .dep import DEP, DEPSwitch
 from .environments import (
     LENGTHS_BLOCK,
-    WALKER_MODES,
     WALKER_STEP_S,
     ActionMap,
     EnvSpec,
@@ -57,6 +43,7 @@ from .evaluation import env_step_seconds, run_episodes
 from .logger import RunLogger
 from .mpo import MPO
 from .replay import ReplayBuffer
+from .schedules import SCHEDULE_TYPES
 
 RECENT_EPISODES = 10
 
@@ -67,7 +54,7 @@ class RunOptions:
     n_envs: int = 1
     seed: int = 0
     vectorization: str = "sync"
-    schedule: str = "rounds"  # or "spread" / "overlap" (see above); "spread" overlaps only with async envs
+    schedule: str = "rounds"  # or "overlap" (agents/schedules.py)
     eval_every: int = 10_000
     eval_episodes: int = 3
     checkpoint_every: int = 50_000
@@ -88,7 +75,6 @@ class Counters:
     episodes: int = 0
     updates: int = 0  # minibatch updates
     last_update_step: int = 0
-    update_credit: float = 0.0  # "spread": minibatches earned but not yet run
     updates_from_step: int = 0  # no updates before this step (fresh: steps_before_batches)
     next_eval_step: int = 0
     next_checkpoint_step: int = 0
@@ -123,6 +109,8 @@ class Trainer:
         self.spec = spec
         self.hparams = hparams
         self.options = options
+        if options.schedule not in SCHEDULE_TYPES:  # e.g. a run saved with the removed "spread" schedule
+            raise ValueError(f"unknown update schedule {options.schedule!r} (known: {', '.join(SCHEDULE_TYPES)})")
         keep_freed_memory_in_heap()
         self.envs = make_vector_env(spec, options.n_envs, options.vectorization)
         try:
@@ -151,25 +139,12 @@ class Trainer:
         self.eval_env = None
         self.last_eval: dict[str, float] = {}
         self.recent = collections.deque(maxlen=RECENT_EPISODES)  # (return, length) of finished episodes
-        self.update_stats: dict[str, float] = {}  # means over the last complete group of minibatches
-        self._update_totals: dict[str, float] = collections.defaultdict(float)
-        self._last_update_cpu = 0.0
+        self.schedule = SCHEDULE_TYPES[options.schedule](self.agent, self.replay, self.rng, mpo, self.counters,
+                                                         self.timers, options.seed)
         self.dep_steps = 0  # vector steps in which DEP acted since the last log row
         self.logged_at = (0, time.perf_counter())
         self.resumed = False
         self.last_checkpoint: Path | None = None
-        # "overlap": the actor the envs are driven with, its own sampling generator, the running group
-        self.overlap = options.schedule == "overlap"
-        self.acting_actor = copy.deepcopy(self.agent.actor) if self.overlap else None
-        self.acting_generator = torch.Generator().manual_seed(options.seed + 1) if self.overlap else None
-        self._group: threading.Thread | None = None
-        self._group_result: tuple | None = None
-        self._group_error: BaseException | None = None
-        # correlated exploration (mpo.exploration_correlation > 0): each env's standard-normal noise state
-        self.noise_rng = np.random.default_rng([options.seed, 2])
-        self.noise: np.ndarray | None = None
-        # CPU seconds of this thread: with "overlap" the process clock would also count the learner thread
-        self._cpu_clock = time.thread_time if self.overlap else time.process_time
 
     # ---- checkpoints
 
@@ -189,20 +164,19 @@ class Trainer:
             "switch": None if self.switch is None else {
                 **self.switch.state_dict(), "rng": self.switch.rng.bit_generator.state},
             "replay": self.replay.state_dict() if self.options.save_replay else None,
-            "acting_generator": None if self.acting_generator is None else self.acting_generator.get_state(),
-            "noise": {"rng": self.noise_rng.bit_generator.state, "state": self.noise},
+            "acting_generator": self.schedule.state(),
         }
 
     def restore(self, payload: dict[str, Any]) -> None:
         """Continue from a checkpoint of this run (same env, hyperparameters and number of envs)."""
         self.agent.load_state_dict(payload["agent"])
-        self.counters = Counters(**payload["counters"])
+        # in place: the schedule holds the counters; update_credit was the removed "spread" schedule's
+        for name, value in payload["counters"].items():
+            if name != "update_credit":
+                setattr(self.counters, name, value)
         self.rng.bit_generator.state = payload["rng"]
-        if payload.get("noise") is not None:  # the envs start new episodes, so the noise starts afresh
-            self.noise_rng.bit_generator.state = payload["noise"]["rng"]
-        self._refresh_acting_actor()
-        if self.overlap and payload.get("acting_generator") is not None:
-            self.acting_generator.set_state(payload["acting_generator"])
+        self.schedule.refresh_actor()
+        self.schedule.load_state(payload.get("acting_generator"))
         if self.dep is not None:
             self.dep.load_state_dict(payload["dep"])
             self.switch.load_state_dict(payload["switch"])
@@ -231,15 +205,10 @@ class Trainer:
             self.agent.load_learned_state(payload["agent"])
         except (RuntimeError, KeyError, TypeError) as exc:  # networks of another shape (--set mpo.hidden_sizes)
             raise ValueError(f"its networks do not fit this run's: {str(exc).splitlines()[0]}") from None
-        self._refresh_acting_actor()
-
-    def _refresh_acting_actor(self) -> None:
-        """"overlap": act with the agent's current actor from now on (no-op for the other schedules)."""
-        if self.overlap:
-            self.acting_actor.load_state_dict(self.agent.actor.state_dict())
+        self.schedule.refresh_actor()
 
     def save_checkpoint(self) -> Path:
-        self._finish_group()
+        self.schedule.finish()
         path = ckpt.checkpoint_path(self.run_dir, self.counters.steps)
         if path == self.last_checkpoint:  # nothing happened since it was written
             return path
@@ -272,8 +241,7 @@ class Trainer:
                 self.evaluate(logger, bar)
             while counters.steps < options.steps:
                 obs, episode_return, episode_length = self._step(obs, episode_return, episode_length, bar)
-                if options.schedule in ("rounds", "overlap"):
-                    self._maybe_update_round()
+                self.schedule.after_step()
                 if options.eval_every > 0 and counters.steps >= counters.next_eval_step:
                     self.evaluate(logger, bar)
                 if options.log_every > 0 and counters.steps - self.logged_at[0] >= options.log_every:
@@ -285,7 +253,7 @@ class Trainer:
                     self.save_checkpoint()
             if options.eval_every > 0 and self.last_eval.get("step") != counters.steps:
                 self.evaluate(logger, bar)
-            self._finish_group()  # the last background group belongs to this session's time
+            self.schedule.finish()  # the last background group belongs to this session's time
             self.timers.total = time.perf_counter() - start
             if counters.steps != self.logged_at[0]:
                 self._log_train(logger)
@@ -309,25 +277,11 @@ class Trainer:
         self.agent.normalizer.record(obs)
         actions = self._actions(obs)
         t1 = time.perf_counter()
-        c1 = self._cpu_clock()
-        if self.options.schedule == "spread" and self.options.vectorization == "async":
-            self.envs.step_async(self.action_map(actions))
-            update_s = self._spread_updates(len(obs))
-            next_obs, rewards, terminated, truncated, info = self.envs.step_wait()
-        elif self.options.schedule == "spread":
-            self._spread_updates(len(obs))  # nothing to overlap with: the envs step in this process
-            update_s = 0.0
-            t1 = time.perf_counter()
-            c1 = self._cpu_clock()
-            next_obs, rewards, terminated, truncated, info = self.envs.step(self.action_map(actions))
-        else:
-            update_s = 0.0
-            next_obs, rewards, terminated, truncated, info = self.envs.step(self.action_map(actions))
+        c1 = self.schedule.cpu_clock()
+        next_obs, rewards, terminated, truncated, info = self.envs.step(self.action_map(actions))
         t2 = time.perf_counter()
-        c2 = self._cpu_clock()
+        c2 = self.schedule.cpu_clock()
         ended = terminated | truncated
-        if self.noise is not None and np.any(ended):  # a new episode draws its own noise
-            self.noise[ended] = self.noise_rng.standard_normal((int(ended.sum()), self.act_dim))
         true_next = next_obs
         if "_final_obs" in info and np.any(info["_final_obs"]):
             true_next = next_obs.copy()
@@ -347,8 +301,8 @@ class Trainer:
         counters.steps += len(obs)
         bar.update(len(obs))
         self.timers.act += t1 - t0
-        self.timers.sim += t2 - t1 - update_s  # with "spread", simulation time not hidden behind updates
-        self.timers.sim_cpu += c2 - c1 - (self._last_update_cpu if update_s else 0.0)
+        self.timers.sim += t2 - t1
+        self.timers.sim_cpu += c2 - c1
         return next_obs, episode_return, episode_length
 
     def _actions(self, obs: np.ndarray) -> np.ndarray:
@@ -364,113 +318,10 @@ class Trainer:
         return self._policy_actions(obs)
 
     def _policy_actions(self, obs: np.ndarray) -> np.ndarray:
-        actor = self.acting_actor if self.overlap else None
-        generator = self.acting_generator if self.overlap else None
-        return self.agent.act(obs, actor=actor, generator=generator, noise=self._exploration_noise(len(obs)))
-
-    def _exploration_noise(self, n_envs: int) -> np.ndarray | None:
-        """None (the agent draws independent noise), or the next state of each env's correlated noise."""
-        rho = self.hparams.mpo.exploration_correlation
-        if rho == 0:
-            return None
-        if self.noise is None:
-            self.noise = self.noise_rng.standard_normal((n_envs, self.act_dim))
-        else:
-            self.noise = rho * self.noise + math.sqrt(1 - rho * rho) * self.noise_rng.standard_normal(self.noise.shape)
-        return self.noise
-
-    def _learning(self) -> bool:
-        return (self.counters.steps >= self.counters.updates_from_step
-                and len(self.replay) >= self.hparams.mpo.batch_size)
-
-    def _actor_learning(self) -> bool:
-        """False during the critic warm-up (`mpo.actor_delay_steps` after updates begin)."""
-        return self.counters.steps >= self.counters.updates_from_step + self.hparams.mpo.actor_delay_steps
-
-    def _maybe_update_round(self) -> None:
-        counters, mpo = self.counters, self.hparams.mpo
-        if not self._learning() or counters.steps - counters.last_update_step < mpo.steps_between_batches:
-            return
-        if self.overlap:
-            self._start_group()
-        else:
-            self._minibatches(mpo.batch_iterations)
-        counters.last_update_step = counters.steps
-
-    # ---- "overlap": one group of minibatches in a background thread
-
-    def _start_group(self) -> None:
-        """Finish the running group, then draw the next group's minibatches here (so the draws follow the
-        step count alone) and update the agent with them in a background thread."""
-        self._finish_group()
-        mpo = self.hparams.mpo
-        self.agent.normalizer.commit()
-        batches = [self.replay.sample(mpo.batch_size, self.rng) for _ in range(mpo.batch_iterations)]
-        self._group = threading.Thread(target=self._run_group, args=(batches, self._actor_learning()),
-                                       name="mpo-updates", daemon=True)
-        self._group.start()
-
-    def _run_group(self, batches: list[dict[str, np.ndarray]], actor: bool) -> None:
-        start, start_cpu = time.perf_counter(), time.thread_time()
-        try:
-            totals: dict[str, float] = collections.defaultdict(float)
-            for batch in batches:
-                for key, value in self.agent.update(batch, actor=actor).items():
-                    totals[key] += value
-            self._group_result = (totals, len(batches), time.perf_counter() - start, time.thread_time() - start_cpu)
-        except BaseException as error:  # handed to the loop's thread by _finish_group
-            self._group_error = error
-
-    def _finish_group(self) -> None:
-        """Wait for the background group (if any), count it, and act with the updated actor from now on."""
-        if self._group is None:
-            return
-        start = time.perf_counter()
-        self._group.join()
-        self.timers.update += time.perf_counter() - start
-        self._group = None
-        if self._group_error is not None:
-            error, self._group_error = self._group_error, None
-            raise error
-        totals, count, wall, cpu = self._group_result
-        self.counters.updates += count
-        self.update_stats = {key: value / count for key, value in totals.items()}
-        self.timers.update_background += wall
-        self.timers.update_cpu += cpu
-        self._refresh_acting_actor()
-
-    def _spread_updates(self, new_steps: int) -> float:
-        """Run the minibatches earned by the steps so far (before this vector step's transitions)."""
-        counters, mpo = self.counters, self.hparams.mpo
-        if not self._learning():
-            return 0.0
-        counters.update_credit += new_steps * mpo.batch_iterations / mpo.steps_between_batches
-        due = int(counters.update_credit)
-        counters.update_credit -= due
-        return self._minibatches(due) if due else 0.0
-
-    def _minibatches(self, count: int) -> float:
-        mpo = self.hparams.mpo
-        start = time.perf_counter()
-        start_cpu = time.process_time()
-        for _ in range(count):
-            if self.counters.updates % mpo.batch_iterations == 0:  # a new group: refresh normalization
-                self.agent.normalizer.commit()
-                self._update_totals = collections.defaultdict(float)
-            batch = self.replay.sample(mpo.batch_size, self.rng)
-            for key, value in self.agent.update(batch, actor=self._actor_learning()).items():
-                self._update_totals[key] += value
-            self.counters.updates += 1
-            if self.counters.updates % mpo.batch_iterations == 0:
-                self.update_stats = {key: value / mpo.batch_iterations for key, value in self._update_totals.items()}
-        elapsed = time.perf_counter() - start
-        self._last_update_cpu = time.process_time() - start_cpu
-        self.timers.update += elapsed
-        self.timers.update_cpu += self._last_update_cpu
-        return elapsed
+        return self.schedule.act(obs)
 
     def evaluate(self, logger: RunLogger, bar) -> dict[str, float]:
-        self._finish_group()
+        self.schedule.finish()
         start = time.perf_counter()
         if self.eval_env is None:
             self.eval_env = make_env(self.spec)
@@ -519,7 +370,7 @@ class Trainer:
             row["dep_share"] = self.dep_steps / vector_steps
             self.dep_steps = 0
         row.update(self.timers.shares())
-        row.update(self.update_stats)
+        row.update(self.schedule.update_stats)
         logger.write("train", counters.steps, row)
         logger.flush()
         self.logged_at = (counters.steps, now)
@@ -539,9 +390,7 @@ class Trainer:
         }
 
     def close(self) -> None:
-        if self._group is not None:  # an error elsewhere: let the thread end before the process does
-            self._group.join()
-            self._group = None
+        self.schedule.close()
         try:
             self.envs.close()
         except Exception:  # a worker already gone (Ctrl-C reaches the whole process group)

@@ -1,9 +1,9 @@
 """The H0918 MuJoCo walker and its Gymnasium environments (installed as `reflexdsl.envs`).
 
-    env = reflexdsl.envs.make("residual", topology="topologies/h0918_rs2.reflex",
-                              params="topologies/h0918_rs2.speed1.2.params.json", target_speed=1.2)
+    env = reflexdsl.envs.make("residual", params=reflexdsl.resources.SPEED_1_2_PARAMS, target_speed=1.2)
 
-or through Gymnasium: `gymnasium.make("reflexdsl/H0918Residual-v0", topology=..., params=...)`.
+or through Gymnasium: `gymnasium.make("reflexdsl/H0918Residual-v0", topology=..., params=...)`. The topology
+defaults to the shipped h0918_rs2.reflex (reflexdsl/resources.py), from any working directory.
 """
 
 from __future__ import annotations

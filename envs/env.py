@@ -18,18 +18,16 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from reflexdsl.resources import DEFAULT_TOPOLOGY
+
 from .gait_phase import GaitThresholds
 from .model import COORDINATES, MUSCLES
+from .observation import OBS_BLOCKS, OBS_DIM, OBS_LAYOUT
 from .recorder import Recorder
 from .reward import TERMS, RewardWeights, reward_terms
 from .walker import InitialState, Push, Walker
 
-OBS_LAYOUT = (  # (block, size) in observation order; docs/ENV.md
-    ("fiber_length", 18), ("fiber_velocity", 18), ("muscle_force", 18), ("excitation", 18),
-    ("torso_orientation_quat", 4), ("torso_angular_velocity", 3), ("feet_relative_position", 6),
-    ("dof_position", 9), ("dof_velocity", 9), ("activation", 18),
-)
-OBS_DIM = sum(n for _, n in OBS_LAYOUT)  # 121
+_FORWARD_POSITION = OBS_BLOCKS["dof_position"].start + COORDINATES.index("pelvis_tx")
 MODES = ("reflex", "residual", "direct")
 
 
@@ -67,7 +65,7 @@ def initial_state_from_extra(extra: dict, **overrides) -> InitialState:
 class H0918WalkEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 40}
 
-    def __init__(self, mode: str = "reflex", topology: str | Path = "topologies/h0918_rs2.reflex",
+    def __init__(self, mode: str = "reflex", topology: str | Path = DEFAULT_TOPOLOGY,
                  params: str | Path | None = None, target_speed: float = 1.2, duration_s: float = 25.0,
                  control_dt: float = 0.005, frame_skip: int = 5, residual: list[str] | None = None,
                  reward: dict | None = None, position_noise: float = 0.0, velocity_noise: float = 0.0,
@@ -125,10 +123,6 @@ class H0918WalkEnv(gym.Env):
         self._steps = 0
         self._distance_start = 0.0
         self._max_steps = int(round(self.duration_s / (control_dt * frame_skip)))
-        # the mean_speed term's window: the COM's forward position at the last `window` steps (a ring)
-        self.step_dt = control_dt * frame_skip  # seconds per env step
-        window = max(1, int(round(self.weights.mean_speed_window_s / self.step_dt)))
-        self._com_x = np.zeros(window + 1) if self.weights.mean_speed > 0 else None
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -143,8 +137,6 @@ class H0918WalkEnv(gym.Env):
         self._prev_delta_p[:] = 0.0
         com, comv = self.walker.com()
         self._distance_start = float(com[0])
-        if self._com_x is not None:
-            self._com_x[:] = self._distance_start
         return self._observation(), self._info({}, com, comv)
 
     def step(self, action):
@@ -177,7 +169,7 @@ class H0918WalkEnv(gym.Env):
             terms = {t: 0.0 for t in TERMS}
         else:
             obs = self._observation()
-            terms = self._reward_terms(prev_excitation, com, comv)
+            terms = self._reward_terms(prev_excitation, comv)
         reward = float(sum(terms.values()))
         info = self._info(terms, com, comv)
         if terminated:
@@ -186,7 +178,7 @@ class H0918WalkEnv(gym.Env):
             info["error"] = error
         return obs, reward, terminated, truncated, info
 
-    def _reward_terms(self, prev_excitation: np.ndarray, com: np.ndarray, comv: np.ndarray) -> dict[str, float]:
+    def _reward_terms(self, prev_excitation: np.ndarray, comv: np.ndarray) -> dict[str, float]:
         w = self.walker
         d, h = w.data, w.h
         return reward_terms(
@@ -195,17 +187,7 @@ class H0918WalkEnv(gym.Env):
             action_dim=self.action_dim, limit_torques=w.limit_torques(), pitch=float(d.qpos[h.tilt_q]),
             pitch_rate=float(d.qvel[h.tilt_v]), vy=float(comv[1]),
             delta_p=self._delta_p if self.mode == "residual" else None,
-            prev_delta_p=self._prev_delta_p if self.mode == "residual" else None,
-            mean_vx=None if self._com_x is None else self._mean_speed(float(com[0])))
-
-    def _mean_speed(self, x: float) -> float:
-        """v̄ over the last len(ring) − 1 steps, or since the reset while the episode is shorter than that."""
-        ring = self._com_x
-        window = ring.shape[0] - 1
-        slot = self._steps % ring.shape[0]
-        ring[slot] = x
-        span = min(self._steps, window)
-        return (x - ring[(self._steps - span) % ring.shape[0]]) / (span * self.step_dt)
+            prev_delta_p=self._prev_delta_p if self.mode == "residual" else None)
 
     def _info(self, terms: dict[str, float], com: np.ndarray, comv: np.ndarray) -> dict[str, Any]:
         w = self.walker
@@ -218,19 +200,19 @@ class H0918WalkEnv(gym.Env):
     def _observation(self) -> np.ndarray:
         w = self.walker
         d, h, s = w.data, w.h, w.sensors
-        o = self._obs
-        o[0:18] = s["length"][0]
-        o[18:36] = s["velocity"][0]
-        o[36:54] = s["force"][0]
-        o[54:72] = w.excitation
+        o, b = self._obs, OBS_BLOCKS
+        o[b["fiber_length"]] = s["length"][0]
+        o[b["fiber_velocity"]] = s["velocity"][0]
+        o[b["muscle_force"]] = s["force"][0]
+        o[b["excitation"]] = w.excitation
         tilt = d.qpos[h.tilt_q]
-        o[72:76] = (math.cos(tilt / 2), 0.0, 0.0, math.sin(tilt / 2))  # rotation about the figures' +z axis
-        o[76:79] = (0.0, 0.0, d.qvel[h.tilt_v])
-        o[79:85] = h.feet_relative_positions(d)
-        o[85:94] = d.qpos[h.qpos_index]
-        o[86] = 0.0  # forward position removed, as in the reference gym
-        o[94:103] = d.qvel[h.qvel_index]
-        o[103:121] = d.act[:18]
+        o[b["torso_orientation_quat"]] = (math.cos(tilt / 2), 0.0, 0.0, math.sin(tilt / 2))  # about the figures' +z
+        o[b["torso_angular_velocity"]] = (0.0, 0.0, d.qvel[h.tilt_v])
+        o[b["feet_relative_position"]] = h.feet_relative_positions(d)
+        o[b["dof_position"]] = d.qpos[h.qpos_index]
+        o[_FORWARD_POSITION] = 0.0  # forward position removed, as in the reference gym
+        o[b["dof_velocity"]] = d.qvel[h.qvel_index]
+        o[b["activation"]] = d.act[:18]
         return o.copy()
 
     # ------------------------------------------------------------------ extras
@@ -258,4 +240,4 @@ class H0918WalkEnv(gym.Env):
             self._renderer = None
 
 
-__all__ = ["H0918WalkEnv", "OBS_LAYOUT", "OBS_DIM", "MODES", "COORDINATES", "MUSCLES", "compile_controller"]
+__all__ = ["H0918WalkEnv", "OBS_LAYOUT", "OBS_BLOCKS", "OBS_DIM", "MODES", "COORDINATES", "MUSCLES", "compile_controller"]

@@ -1,4 +1,4 @@
-"""The five-phase gait state machine per leg (SCONE's GaitStateController, reference h0918.md §8).
+"""The five-phase gait state machine per leg (SCONE's GaitStateController; docs/MODEL.md, "The gait state machine").
 
 Phases are matched by exact enum value, never by name substrings. Both legs' signals are computed first,
 then each leg's transition is decided from those signals (not from the other leg's new phase).
@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
+
+from reflexdsl.lang.model.topology import GAIT_DEFAULTS, GAIT_SETTINGS
 
 
 class GaitPhase(IntEnum):
@@ -21,18 +23,19 @@ class GaitPhase(IntEnum):
 
 @dataclass
 class GaitThresholds:
-    """Thresholds of the state machine; loads in body weights, positions in leg lengths."""
+    """Thresholds of the state machine: a topology's `gait` settings (their names and defaults are the language's,
+    reflexdsl.lang GAIT_SETTINGS and GAIT_DEFAULTS); loads in body weights, positions in leg lengths."""
 
-    stance_load_threshold: float = 0.1
+    stance_load_threshold: float = GAIT_DEFAULTS["stance_load_threshold"]
     swing_load_threshold: float | None = None  # None: same as the stance threshold
-    late_stance_threshold: float = 0.0
-    liftoff_threshold: float = -1.0
-    landing_threshold: float = 0.0
+    late_stance_threshold: float = GAIT_DEFAULTS["late_stance_threshold"]
+    liftoff_threshold: float = GAIT_DEFAULTS["liftoff_threshold"]
+    landing_threshold: float = GAIT_DEFAULTS["landing_threshold"]
 
     @classmethod
     def from_mapping(cls, values: dict) -> GaitThresholds:
-        known = {k: values[k] for k in cls.__dataclass_fields__ if k in values}
-        return cls(**known)
+        """From a kernel's `gait` (every setting) or any mapping; keys that are not gait settings are ignored."""
+        return cls(**{k: values[k] for k in GAIT_SETTINGS if k in values})
 
 
 class GaitStateMachine:

@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 TERMS = ("speed", "grf", "excitation_change", "muscle_count", "joint_limit", "pitch", "pitch_rate",
-         "vertical_com_velocity", "residual_change", "mean_speed")
+         "vertical_com_velocity", "residual_change")
 
 
 @dataclass
@@ -35,11 +35,6 @@ class RewardWeights:
     # k in r_v = exp(−k (v − v*)²) (s²/m²). The paper's k is 1, which makes r_v very flat: 0.1 m/s too slow
     # costs 1 % of it. A larger k is a documented training choice (docs/TRAINING.md), not the paper's reward
     speed_sharpness: float = 1.0
-    # c in −c |v̄ − v*|, v̄ the COM's mean forward speed over the last `mean_speed_window_s` (reward per step per
-    # m/s). Not in the paper (c = 0): r_v acts on the instantaneous speed, which swings ±0.08 m/s within a stride,
-    # so it barely notices a mean speed a few 0.01 m/s off; this term does (a training choice, docs/TRAINING.md)
-    mean_speed: float = 0.0
-    mean_speed_window_s: float = 2.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -47,13 +42,13 @@ class RewardWeights:
     @classmethod
     def from_mapping(cls, values: dict) -> RewardWeights:
         unknown = sorted(set(values) - set(cls.__dataclass_fields__))
+        if unknown and set(unknown) <= {"mean_speed", "mean_speed_window_s"}:
+            raise ValueError("the mean_speed reward term was removed (measured not to help; git tag "
+                             "options-before-cleanup has it)")
         if unknown:
             raise ValueError(f"unknown reward coefficient(s): {', '.join(unknown)}; known: "
                              f"{', '.join(cls.__dataclass_fields__)}")
-        weights = cls(**{k: float(v) for k, v in values.items()})
-        if not weights.mean_speed_window_s > 0:
-            raise ValueError(f"mean_speed_window_s must be a positive time in s, got {weights.mean_speed_window_s}")
-        return weights
+        return cls(**{k: float(v) for k, v in values.items()})
 
 
 def speed_reward(vx: float, target: float, sharpness: float = 1.0) -> float:
@@ -64,10 +59,8 @@ def speed_reward(vx: float, target: float, sharpness: float = 1.0) -> float:
 def reward_terms(w: RewardWeights, *, vx: float, target_speed: float, contact_load: float,
                  excitation: np.ndarray, prev_excitation: np.ndarray, activation: np.ndarray, action_dim: int,
                  limit_torques: np.ndarray, pitch: float, pitch_rate: float, vy: float,
-                 delta_p: np.ndarray | None, prev_delta_p: np.ndarray | None,
-                 mean_vx: float | None = None) -> dict[str, float]:
-    """Each term already multiplied by its signed coefficient; the reward is their sum. `mean_vx` is the
-    windowed mean speed v̄ of the mean_speed term (None: the term is 0)."""
+                 delta_p: np.ndarray | None, prev_delta_p: np.ndarray | None) -> dict[str, float]:
+    """Each term already multiplied by its signed coefficient; the reward is their sum."""
     n = excitation.shape[0]
     terms = {
         "speed": w.speed * speed_reward(vx, target_speed, w.speed_sharpness),
@@ -79,7 +72,6 @@ def reward_terms(w: RewardWeights, *, vx: float, target_speed: float, contact_lo
         "pitch_rate": -w.pitch_rate * pitch_rate ** 2,
         "vertical_com_velocity": -w.vertical_com_velocity * vy ** 2,
         "residual_change": 0.0,
-        "mean_speed": 0.0 if mean_vx is None else -w.mean_speed * abs(mean_vx - target_speed),
     }
     if delta_p is not None and prev_delta_p is not None and delta_p.size:
         terms["residual_change"] = -w.residual_change * float(np.sum((delta_p - prev_delta_p) ** 2)) / 4.0

@@ -10,6 +10,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+
 from reflexdsl.agents import load_policy
 from reflexdsl.agents.evaluation import run_episode
 from reflexdsl.envs import make

@@ -9,8 +9,8 @@ import sys
 from pathlib import Path
 
 import reflexdsl
-from reflexdsl.lang.fmt import format_text
-from reflexdsl.lang.render import render
+from reflexdsl.lang.tools.fmt import format_text
+from reflexdsl.lang.tools.render import render
 
 ANKLE = """\
 # an ankle-only controller: soleus force feedback in stance, tibialis length feedback all the time

@@ -19,27 +19,28 @@ _EXPORTS = {
     "load": "reflexdsl.lang.api",
     "loads": "reflexdsl.lang.api",
     "compile": "reflexdsl.lang.api",
+    "structure_hash": "reflexdsl.lang.api",
     "ReflexError": "reflexdsl.lang.diagnostics",
     "Diagnostic": "reflexdsl.lang.diagnostics",
-    "Topology": "reflexdsl.lang.model",
-    "Kernel": "reflexdsl.lang.kernel",
-    "ReferenceInterpreter": "reflexdsl.lang.interpreter",
-    "write_params": "reflexdsl.lang.paramfile",
-    "read_params": "reflexdsl.lang.paramfile",
-    "ParamFile": "reflexdsl.lang.paramfile",
-    "topology_graph": "reflexdsl.lang.graph",
+    "Topology": "reflexdsl.lang.model.topology",
+    "Kernel": "reflexdsl.lang.backend.kernel",
+    "ReferenceInterpreter": "reflexdsl.lang.backend.interpreter",
+    "write_params": "reflexdsl.lang.tools.paramfile",
+    "read_params": "reflexdsl.lang.tools.paramfile",
+    "ParamFile": "reflexdsl.lang.tools.paramfile",
+    "topology_graph": "reflexdsl.lang.tools.graph",
 }
 
 __all__ = ["__version__", *_EXPORTS]
 
 if TYPE_CHECKING:  # for type checkers and editors; at run time the names load lazily
-    from reflexdsl.lang.api import compile, load, loads  # noqa: A004, F401
+    from reflexdsl.lang.api import compile, load, loads, structure_hash  # noqa: A004, F401
+    from reflexdsl.lang.backend.interpreter import ReferenceInterpreter  # noqa: F401
+    from reflexdsl.lang.backend.kernel import Kernel  # noqa: F401
     from reflexdsl.lang.diagnostics import Diagnostic, ReflexError  # noqa: F401
-    from reflexdsl.lang.graph import topology_graph  # noqa: F401
-    from reflexdsl.lang.interpreter import ReferenceInterpreter  # noqa: F401
-    from reflexdsl.lang.kernel import Kernel  # noqa: F401
-    from reflexdsl.lang.model import Topology  # noqa: F401
-    from reflexdsl.lang.paramfile import ParamFile, read_params, write_params  # noqa: F401
+    from reflexdsl.lang.model.topology import Topology  # noqa: F401
+    from reflexdsl.lang.tools.graph import topology_graph  # noqa: F401
+    from reflexdsl.lang.tools.paramfile import ParamFile, read_params, write_params  # noqa: F401
 
 
 def __getattr__(name: str):

@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "reflexdsl.commands.walk",
     "reflexdsl.commands.evaluate",
     "reflexdsl.commands.optimize",
+    "reflexdsl.commands.inspect",
     "reflexdsl.commands.analyze",
     "reflexdsl.commands.train",
     "reflexdsl.commands.bench",

@@ -1,6 +1,6 @@
 """Write topologies/h0918_rs2.hyfydy.params.json: SCONE's Hyfydy-optimized RS2 values (H0918GaitRS2Hfd4.par).
 
-The figures are the "optimized" column of shared/reference/h0918.md §7d (SCONE labels, SCONE's DofReflex sign;
+The figures are the "optimized" column of SCONE's H0918GaitRS2Hfd4.par (docs/MODEL.md, "The RS2 controller and its optimized values") (SCONE labels, SCONE's DofReflex sign;
 the language's trunk PD is the paper's sign, so KP, KV become kp = −KP, kd = −KV). They are a starting point for
 `reflexdsl optimize --init`, not a walking solution in MuJoCo.
 """
@@ -46,7 +46,7 @@ def main(out="topologies/h0918_rs2.hyfydy.params.json"):
         if kv is not None:
             values[f"{group}.{target}<-trunk.KD"] = -kv
     reflexdsl.write_params(out, topo, values=values, extra={
-        "source": "SCONE H0918GaitRS2Hfd4.par (Hyfydy, H0918v3), via shared/reference/h0918.md §7d",
+        "source": "SCONE H0918GaitRS2Hfd4.par (Hyfydy, H0918v3; scone-core scenarios/Examples3/init), see docs/MODEL.md",
         "init_offsets": INIT_OFFSETS, "pelvis_height_offset": 0.0})
     print(f"wrote {out}")
 

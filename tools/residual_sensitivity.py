@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+
 from reflexdsl.agents.evaluation import run_episode
 from reflexdsl.envs import make
 

@@ -1,5 +1,5 @@
 <!-- H0918v3 (= sconegym H0918v2j) planar 9-DOF, 18-muscle human, written from the figures in
-     shared/reference/h0918.md by tools/make_h0918_xml.py. See docs/MODEL.md for every choice. -->
+     envs/assets/h0918_figures.json by tools/make_h0918_xml.py. See docs/MODEL.md for every choice. -->
 <mujoco model="h0918">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true">
     <lengthrange useexisting="true"/>

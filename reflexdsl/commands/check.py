@@ -27,9 +27,9 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from reflexdsl.errors import UserError
     from reflexdsl.lang.api import analyse, read_source
+    from reflexdsl.lang.backend.lower import lower
     from reflexdsl.lang.diagnostics import ReflexError, render
-    from reflexdsl.lang.lower import lower
-    from reflexdsl.lang.transforms import resolve
+    from reflexdsl.lang.passes.pipeline import resolve
 
     if not args.dt > 0:
         raise UserError(f"--dt must be positive, not {args.dt}", hint="e.g. --dt 0.005")

@@ -45,8 +45,8 @@ def run(args) -> int:
     from reflexdsl.fileio import write_text_atomic
     from reflexdsl.lang.api import compile as compile_topology
     from reflexdsl.lang.api import load
-    from reflexdsl.lang.emit import plan_json, summary
-    from reflexdsl.lang.transforms import PASSES, resolve
+    from reflexdsl.lang.passes.pipeline import PASSES, resolve
+    from reflexdsl.lang.tools.emit import plan_json, summary
 
     if not args.dt > 0:
         raise UserError(f"--dt must be positive, not {args.dt}", hint="e.g. --dt 0.005")

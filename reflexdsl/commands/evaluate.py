@@ -3,14 +3,14 @@ episode from the same initial states, scored by the same reward."""
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from reflexdsl.agents.config import EVAL_SEED_OFFSET
 from reflexdsl.errors import UserError
 from reflexdsl.fileio import write_json_atomic
 
-from .walk import add_scenario_arguments, load_policy_for_user, make_walker_env, scenario_from_args
+from .common import command_parser
+from .scenario import add_scenario_arguments, load_policy_for_user, make_walker_env, scenario_from_args
 
 EXAMPLES = """examples:
   reflexdsl evaluate policies/residual_h0918_rs2_speed1.2/policy.ckpt
@@ -21,12 +21,12 @@ EXAMPLES = """examples:
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "evaluate", help="compare a residual policy with the nominal controller (a = 0) on the same starts",
+    p = command_parser(
+        subparsers, "evaluate", help="compare a residual policy with the nominal controller (a = 0) on the same starts",
         description="Run a trained residual policy and the nominal reflex controller (a = 0) from the same "
                     "initial states (seeds 0..N-1 unless --first-seed; by default the starts it was trained on), scored by the residual-mode reward; print "
                     "survival, mean speed, speed error and return per episode and on average.",
-        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+        examples=EXAMPLES)
     p.add_argument("policy", help="a training run directory or checkpoint from `reflexdsl train --mode residual`")
     p.add_argument("--params", help="parameter file (default: the one the policy was trained with)")
     p.add_argument("--speed", type=float, help="target speed, m/s (default: the policy's)")
@@ -51,6 +51,8 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from reflexdsl.agents.comparison import compare_with_nominal
+
     if args.episodes < 1:
         raise UserError(f"--episodes must be at least 1, got {args.episodes}")
     if args.first_seed is None:
@@ -75,8 +77,7 @@ def run(args) -> int:
 
 def _choose_checkpoint(args) -> int:
     """--checkpoints: every checkpoint of a run against a = 0 (scored once) on the same starts, and the choice."""
-    import numpy as np
-
+    from reflexdsl.agents import comparison
     from reflexdsl.agents.checkpoint import list_checkpoints
 
     run_dir = Path(args.policy)
@@ -91,24 +92,20 @@ def _choose_checkpoint(args) -> int:
     seeds = _seeds(args)
     rows = []
     try:
-        nominal = score_episodes(env, lambda obs: np.zeros(first.act_dim), seeds, args.speed)
-        n = _summarize(nominal)
+        nominal = comparison.score_episodes(env, comparison.nominal_action(first.act_dim), seeds, args.speed)
+        n = comparison.summarize(nominal)
         print(f"run      {run_dir}: {len(found)} checkpoint{'s' if len(found) > 1 else ''} from step {found[0][0]}, "
               f"starts {seeds.start}..{seeds.stop - 1}")
         print(_describe(setting, args))
         print(f"{'step':>8} {'survived':>8} {'speed err':>9} {'return':>8}   (a = 0 on the same starts below)")
-        for step, path in found:
-            _, summary = compare_with_nominal(_residual_policy(path), env, seeds, args.speed, nominal=nominal)
-            p = summary["policy"]
-            ok = p["survived"] == p["episodes"] and p["return"] > n["return"]
-            rows.append({"step": step, "checkpoint": str(path), "qualifies": ok, **p})
-            print(f"{step:>8} {p['survived']:>5}/{p['episodes']} {p['speed_error']:>9.4f} {p['return']:>8.1f}"
-                  + ("  qualifies" if ok else ""), flush=True)
+        for row in comparison.score_checkpoints(found, _residual_policy, env, seeds, args.speed, nominal):
+            rows.append(row)
+            print(f"{row['step']:>8} {_checkpoint_cells(row)}" + ("  qualifies" if row["qualifies"] else ""),
+                  flush=True)
     finally:
         env.close()
-    print(f"{'a = 0':>8} {n['survived']:>5}/{n['episodes']} {n['speed_error']:>9.4f} {n['return']:>8.1f}")
-    qualified = [r for r in rows if r["qualifies"]]
-    chosen = min(qualified, key=lambda r: (r["speed_error"], r["step"])) if qualified else None
+    print(f"{'a = 0':>8} {_checkpoint_cells(n)}")
+    chosen = comparison.choose_checkpoint(rows)
     if chosen:
         print(f"chosen: step {chosen['step']} ({chosen['checkpoint']}), speed error {chosen['speed_error']:.4f} "
               f"on these starts")
@@ -119,6 +116,10 @@ def _choose_checkpoint(args) -> int:
                                       "chosen": chosen})
         print(f"wrote    {args.json}")
     return 0
+
+
+def _checkpoint_cells(s: dict) -> str:
+    return f"{s['survived']:>5}/{s['episodes']} {s['speed_error']:>9.4f} {s['return']:>8.1f}"
 
 
 def _residual_policy(path):
@@ -133,14 +134,11 @@ def _residual_policy(path):
 def _residual_env(args, policy):
     """The residual env the comparison runs in, from the policy's training settings and the options; fills
     args.speed and args.noise. Returns (env, the settings as recorded in --json)."""
-    config = policy.config
-    topology = config["topology"]
-    params = args.params or config["params"]
-    args.speed = config["speed"] if args.speed is None else args.speed
-    trained = config.get("env_kwargs") or {}
-    if args.noise is None:
-        args.noise = (float(trained.get("position_noise", 0.0)), float(trained.get("velocity_noise", 0.0)))
-    legs = args.legs or ("random" if trained.get("random_swap") else "right")
+    from reflexdsl.agents.comparison import comparison_setting
+
+    where = comparison_setting(policy.config, params=args.params, speed=args.speed, noise=args.noise, legs=args.legs)
+    topology, params, legs = where["topology"], where["params"], where["legs"]
+    args.speed, args.noise = where["speed"], where["noise"]
     for label, path in (("topology", topology), ("parameter file", params)):
         if path and not Path(path).exists():
             raise UserError(f"{path}: the policy's {label} is not here", hint="run from the directory it was trained "
@@ -167,43 +165,9 @@ def _describe(setting: dict, args) -> str:
             f"{setting['legs']} leg in stance")
 
 
-def compare_with_nominal(policy, env, seeds, target: float, nominal: list[dict] | None = None) -> tuple[list[dict], dict]:
-    """Each seed's episode with the policy's deterministic action and with a = 0, on the same residual env:
-    (episodes [{"seed", "policy": {...}, "nominal": {...}}], summary {"policy": {...}, "nominal": {...}}).
-    `nominal` is a = 0's `score_episodes` on the same env and seeds, when already known."""
-    import numpy as np
-
-    rows = {"policy": score_episodes(env, policy.act, seeds, target),
-            "nominal": nominal or score_episodes(env, lambda obs: np.zeros(policy.act_dim), seeds, target)}
-    episodes = [{"seed": seed, "policy": p, "nominal": n} for seed, p, n in zip(seeds, *rows.values(), strict=True)]
-    return episodes, {name: _summarize(runs) for name, runs in rows.items()}
-
-
-def score_episodes(env, act, seeds, target: float) -> list[dict]:
-    """One episode per seed: time survived, fall, mean speed (distance / time), |speed - target|, return and
-    per-term reward sums."""
-    from reflexdsl.agents.evaluation import run_episode
-
-    rows = []
-    for seed in seeds:
-        run = run_episode(env, act, seed)
-        survived = env.unwrapped.walker.time
-        speed = (run["info"]["distance"] - run["reset_info"]["distance"]) / max(survived, 1e-9)
-        rows.append({"survived_s": survived, "fell": run["fell"], "speed": speed, "speed_error": abs(speed - target),
-                     "return": run["return"],
-                     "reward_terms": {key.removeprefix("reward/"): value for key, value in run["terms"].items()}})
-    return rows
-
-
-def _summarize(rows: list[dict]) -> dict:
-    n = len(rows)
-    return {"episodes": n, "survived": sum(not r["fell"] for r in rows),
-            "survived_s": sum(r["survived_s"] for r in rows) / n,
-            "speed_error": sum(r["speed_error"] for r in rows) / n,
-            "return": sum(r["return"] for r in rows) / n}
-
-
 def _table(episodes: list[dict], summary: dict) -> str:
+    from reflexdsl.agents.comparison import policy_wins
+
     head = (f"{'seed':>5}  {'policy: survived':>16} {'speed':>6} {'|err|':>6} {'return':>8}   "
             f"{'nominal: survived':>17} {'speed':>6} {'|err|':>6} {'return':>8}")
     lines = [head]
@@ -212,9 +176,7 @@ def _table(episodes: list[dict], summary: dict) -> str:
         lines.append(f"{row['seed']:>5}  {_cell(p, 16)}   {_cell(n, 17)}")
     sp, sn = summary["policy"], summary["nominal"]
     lines.append(f"{'mean':>5}  {_mean_cell(sp, 16)}   {_mean_cell(sn, 17)}")
-    better = [name for name, won in (("return", sp["return"] > sn["return"]),
-                                     ("speed error", sp["speed_error"] < sn["speed_error"]),
-                                     ("survival", sp["survived"] > sn["survived"])) if won]
+    better = policy_wins(summary)
     lines.append(f"policy better on: {', '.join(better) if better else 'nothing'}")
     return "\n".join(lines)
 

@@ -31,7 +31,7 @@ def run(args) -> int:
     from reflexdsl.fileio import write_text_atomic
     from reflexdsl.lang.api import read_source
     from reflexdsl.lang.diagnostics import ReflexError
-    from reflexdsl.lang.fmt import format_text
+    from reflexdsl.lang.tools.fmt import format_text
 
     status = 0
     for path in args.files:

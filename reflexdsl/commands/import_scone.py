@@ -29,7 +29,7 @@ def run(args) -> int:
     from reflexdsl.errors import UserError
     from reflexdsl.fileio import write_text_atomic
     from reflexdsl.lang.api import loads
-    from reflexdsl.lang.scone import import_scone
+    from reflexdsl.lang.tools.scone import import_scone
 
     path = Path(args.file)
     try:

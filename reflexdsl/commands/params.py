@@ -29,7 +29,7 @@ def run(args) -> int:
     from reflexdsl.commands.compile import parse_residual
     from reflexdsl.lang.api import compile as compile_topology
     from reflexdsl.lang.api import load
-    from reflexdsl.lang.paramfile import read_params
+    from reflexdsl.lang.tools.paramfile import read_params
 
     topo = load(args.topology)
     kernel = compile_topology(topo, residual=parse_residual(args.residual))
@@ -42,7 +42,7 @@ def run(args) -> int:
                      "value": float(kernel.params[i]), "std": spec.std, "lower": spec.lower, "upper": spec.upper,
                      "slot": slot_of.get(spec.name)})
     if args.json:
-        print(json.dumps({"topology": topo.name, "topology_hash": topo.structure_hash,
+        print(json.dumps({"topology": topo.name, "topology_hash": kernel.plan.structure_hash,
                           "residual_scale": kernel.residual_scale, "parameters": rows}, indent=2))
         return 0
     widths = [max(len(r[key] or "") for r in rows) if rows else 4 for key in ("name", "readable", "scone")]

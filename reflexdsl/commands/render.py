@@ -34,7 +34,7 @@ def run(args) -> int:
     from reflexdsl.fileio import write_text_atomic
     from reflexdsl.lang.api import compile as compile_topology
     from reflexdsl.lang.api import load
-    from reflexdsl.lang.render import _prepare, render, to_dot
+    from reflexdsl.lang.tools.render import _prepare, render, to_dot
 
     topo = load(args.file)
     residual = parse_residual(args.residual)

@@ -5,7 +5,12 @@
     reflexdsl train --env-id Pendulum-v1 --steps 20000 --out runs/pendulum
     reflexdsl train --steps 4000000 --resume --out runs/residual      # continue a run to 4e6 steps
     reflexdsl train --mode residual ... --init-from runs/residual --out runs/tuned   # fine-tune a trained policy
+    reflexdsl train --config runs/residual/config.json --seed 2 --out runs/residual_seed2  # a recorded recipe again
+    reflexdsl train --config policies/residual_h0918_rs2_speed1.2/config.json \
+        --init-from policies/residual_h0918_rs2_speed1.2/stage1.ckpt --out runs/ft6_again   # the shipped stage 2
 
+A --config FILE is a run's config.json (or any part of one); a flag given on the command line overrides the
+file's value, --env-kwarg adds to its env_kwargs, --set to its hyperparameters.
 RUN_DIR gets config.json, train.csv, eval.csv, tensorboard/, checkpoints/step_*.ckpt and, at the end,
 summary.json. `reflexdsl walk --policy RUN_DIR` runs the newest checkpoint's deterministic policy.
 """
@@ -13,15 +18,21 @@ summary.json. `reflexdsl walk --policy RUN_DIR` runs the newest checkpoint's det
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 from pathlib import Path
 
-from reflexdsl.agents.config import SCHEDULES
+from reflexdsl.agents.config import SCHEDULES, WALKER_MODES
 from reflexdsl.errors import UserError
+from reflexdsl.resources import DEFAULT_TOPOLOGY
 
-DEFAULT_TOPOLOGY = "topologies/h0918_rs2.reflex"
-WALKER_MODES = ("residual", "direct", "dep")
+# RunOptions field -> the flag (its dest) that overrides it when a --config file gives it
+RECIPE_OPTION_FLAGS = {"steps": "steps", "n_envs": "envs", "seed": "seed", "vectorization": "vector",
+                       "schedule": "schedule", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
+                       "checkpoint_every": "checkpoint_every", "keep_checkpoints": "keep_checkpoints",
+                       "log_every": "log_every", "save_replay": "save_replay", "progress": "progress",
+                       "tensorboard": "tensorboard", "init_from": "init_from"}
 
 # run options that may differ when a run is resumed; everything else must match the saved run
 RESUMABLE_OPTIONS = ("eval_every", "eval_episodes", "checkpoint_every", "keep_checkpoints", "log_every",
@@ -38,21 +49,25 @@ def register(subparsers) -> None:
                         help="walker: residual (4 reflex residuals), direct (18 excitations, E2E-RL), "
                              "dep (direct + DEP exploration, DEP-RL)")
     target.add_argument("--env-id", metavar="ID", help="any registered Gymnasium env with Box spaces")
-    parser.add_argument("--topology", metavar="T", help=f"walker topology (default {DEFAULT_TOPOLOGY})")
+    parser.add_argument("--topology", metavar="T", help=f"walker topology (default: the shipped {DEFAULT_TOPOLOGY.name})")
     parser.add_argument("--params", metavar="P", help="walker parameter file (default: the env's)")
     parser.add_argument("--speed", type=float, metavar="V", help="walker target speed in m/s (default 1.2)")
     parser.add_argument("--env-kwarg", action="append", default=[], metavar="NAME=VALUE", dest="env_kwargs",
                         help="extra keyword for the env constructor, VALUE in JSON (e.g. position_noise=0.05, "
                              "random_swap=true); repeatable")
-    parser.add_argument("--steps", type=_count, required=True, metavar="N",
-                        help="total env steps (transitions over all envs), e.g. 2e6")
+    parser.add_argument("--config", metavar="FILE",
+                        help="a training recipe: a run's config.json (env, hyperparameters, options); the flags "
+                             "given here override its values")
+    parser.add_argument("--steps", type=_count, metavar="N",
+                        help="total env steps (transitions over all envs), e.g. 2e6 (required unless --config "
+                             "gives options.steps)")
     parser.add_argument("--envs", type=_positive, metavar="K", help="parallel envs, one batched policy (default 8 for the walker, 1 for --env-id)")
     parser.add_argument("--vector", choices=("auto", "sync", "async"),
                         help="how the K envs step: in this process (sync) or in worker processes (async); "
                              "auto = async for the walker with K >= 2 unless --schedule overlap (default auto)")
     parser.add_argument("--schedule", choices=SCHEDULES,
                         help="MPO updates in rounds of batch_iterations every steps_between_batches steps (the "
-                             "reference; default for --env-id), spread one at a time while async envs step, or each "
+                             "reference; default for --env-id), or each "
                              "round in a background thread while the envs step with the previous round's actor (same "
                              "count; default for the walker)")
     parser.add_argument("--seed", type=int, metavar="S", help="seed for networks, sampling and envs (default 0)")
@@ -88,6 +103,14 @@ def run(args: argparse.Namespace) -> int:
 
     setup_torch_threads(args.threads)
     out = Path(args.out)
+    args.file_env_kwargs, args.file_hyperparameters = {}, {}
+    if args.config is not None:
+        if args.resume:
+            raise UserError("--config starts a new run; --resume continues one with its own config",
+                            hint="drop one of them")
+        _apply_recipe(args)
+    if args.steps is None:
+        raise UserError("--steps is required", hint="e.g. --steps 2e6, or a --config whose options give steps")
     if args.resume:
         if args.init_from is not None:
             raise UserError("--init-from starts a new run; --resume continues one from its own checkpoint",
@@ -105,6 +128,31 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _apply_recipe(args) -> None:
+    """Fill each option not given on the command line from the --config file; its env settings apply when the
+    command line trains the same kind of env (walker, or the same Gymnasium id). UserError for a bad file."""
+    from reflexdsl.agents.recipe import read_recipe
+
+    try:
+        recipe = read_recipe(args.config)
+    except ValueError as exc:
+        raise UserError(f"--config {exc}", hint="a training config is a run's config.json", exit_code=1) from None
+    for name, dest in RECIPE_OPTION_FLAGS.items():
+        if name in recipe.options and getattr(args, dest) is None:
+            setattr(args, dest, recipe.options[name])
+    env = recipe.env
+    file_gym = env.get("mode") == "gym"
+    if args.mode is None and args.env_id is None:
+        args.env_id, args.mode = (env.get("env_id"), None) if file_gym else (None, env.get("mode"))
+    same_env = args.env_id == env.get("env_id") if file_gym else args.env_id is None
+    if same_env:
+        for name in ("topology", "params", "speed") if not file_gym else ():
+            if getattr(args, name) is None:
+                setattr(args, name, env.get(name))
+        args.file_env_kwargs = env.get("env_kwargs", {})
+    args.file_hyperparameters = recipe.hyperparameters
+
+
 def _fresh(args, out: Path):
     from reflexdsl.agents.config import HyperParameters
     from reflexdsl.agents.trainer import RunOptions, write_run_config
@@ -114,6 +162,8 @@ def _fresh(args, out: Path):
                         hint="add --resume to continue it, or choose a new --out")
     spec = _env_spec(args)
     hparams = HyperParameters.for_mode(spec.mode)
+    for section, values in args.file_hyperparameters.items():  # the --config file's, then --set's
+        setattr(hparams, section, dataclasses.replace(getattr(hparams, section), **values))
     _apply_overrides(hparams, args.overrides)
     source = _warm_start_source(args.init_from) if args.init_from is not None else None
     walker = spec.mode != "gym"
@@ -227,21 +277,20 @@ def _env_spec(args):
             if value is not None:
                 raise UserError(f"{flag} is a walker option; it does not apply to --env-id {args.env_id}")
         _check_gym_id(args.env_id)
-        return EnvSpec(mode="gym", env_id=args.env_id, env_kwargs=_env_kwargs(args.env_kwargs))
+        return EnvSpec(mode="gym", env_id=args.env_id, env_kwargs={**args.file_env_kwargs, **_env_kwargs(args.env_kwargs)})
     if args.mode is None:
         raise UserError("choose what to train: --mode residual|direct|dep (the walker) or --env-id ID "
                         "(a Gymnasium env)")
-    topology = args.topology or DEFAULT_TOPOLOGY
+    topology = args.topology or str(DEFAULT_TOPOLOGY)
     if not Path(topology).is_file():
-        raise UserError(f"topology file not found: {topology}",
-                        hint="pass --topology PATH to a .reflex file (run from the repository root for the default)")
+        raise UserError(f"topology file not found: {topology}", hint="pass --topology PATH to a .reflex file")
     if args.params is not None and not Path(args.params).is_file():
         raise UserError(f"parameter file not found: {args.params}")
     speed = 1.2 if args.speed is None else args.speed
     if not speed > 0:
         raise UserError(f"--speed must be a positive speed in m/s, got {speed}")
     return EnvSpec(mode=args.mode, topology=topology, params=args.params, speed=speed,
-                   env_kwargs=_env_kwargs(args.env_kwargs))
+                   env_kwargs={**args.file_env_kwargs, **_env_kwargs(args.env_kwargs)})
 
 
 def _env_kwargs(items: list[str]) -> dict:
@@ -275,13 +324,7 @@ def _make_trainer(out: Path, spec, hparams, options):
     from reflexdsl.agents.trainer import Trainer
 
     try:
-        try:
-            probe = make_env(spec)
-        except RuntimeError as exc:
-            if "reflexdsl.envs.make" in str(exc):
-                raise UserError(f"--mode {spec.mode}: the walker env is not available in this checkout "
-                                "(reflexdsl.envs.make is missing)", exit_code=1) from None
-            raise
+        probe = make_env(spec)
         try:
             probe.reset(seed=options.seed)
         finally:
@@ -307,8 +350,8 @@ def _apply_overrides(hparams, overrides: list[str]) -> None:
 
 
 def _vectorization(choice: str, walker: bool, n_envs: int, schedule: str) -> str:
-    """auto: worker processes for the walker when the loop would otherwise wait for updates ("rounds",
-    "spread"); with "overlap" the envs step here while the updates run in a thread, which measured faster."""
+    """auto: worker processes for the walker when the loop would otherwise wait for updates ("rounds");
+    with "overlap" the envs step here while the updates run in a thread, which measured faster."""
     if choice != "auto":
         return choice
     return "async" if walker and n_envs >= 2 and schedule != "overlap" else "sync"

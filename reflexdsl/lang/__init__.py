@@ -1,10 +1,17 @@
-"""The `.reflex` language: text → Topology → checks → transforms → KernelPlan → numpy kernel.
+"""The `.reflex` language, one folder per stage, in pipeline order:
 
-Modules, in pipeline order: reflex.lark (grammar), syntax (parser, syntax diagnostics, comments),
-build (tree → Topology), model (pydantic Topology), checks (one function per rule), transforms (PASSES),
-names (canonical parameter names and aliases), lower (KernelPlan), codegen (step source), kernel (Kernel),
-interpreter (the reference oracle); around them: api (load/loads/compile), diagnostics, paramfile, emit
-(compile --emit), graph (networkx), render (Fig. 1(b1)-style drawing), fmt, scone (import-scone), models
-(known musculoskeletal models), bench (`reflexdsl bench kernel`).  The public names are re-exported by
+    text ─frontend─▶ Topology (model) ─checks─▶ diagnostics ─passes─▶ resolved Topology ─backend─▶ Kernel
+
+- frontend/  grammar (reflex.lark), parser (syntax.py), syntax tree → Topology (build.py)
+- model/     the Topology (topology.py), parameter names (names.py), the structure hash (fingerprint.py),
+             musculoskeletal bodies (bodies.py)
+- checks/    one function per rule, each reporting one code, listed in checks/registry.py
+- passes/    Topology → Topology, in order (passes/pipeline.py: PASSES, resolve)
+- backend/   KernelPlan (plan.py, lower.py), Kernel (kernel.py) with one module per layout (single.py,
+             batch.py), the reference interpreter, term activity over a record
+- tools/     fmt, scone import, graph, render, emit (compile --emit), paramfile
+
+api.py (load, loads, compile, structure_hash) is the front door; diagnostics.py is shared by every stage.
+Which folder may import which is a table in tests/test_layering.py.  The public names are re-exported by
 `reflexdsl` itself; docs/LANGUAGE.md is the reference.
 """

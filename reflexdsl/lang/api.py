@@ -5,14 +5,15 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from reflexdsl.lang.build import build
-from reflexdsl.lang.checks import check_slots, run_checks
+from reflexdsl.lang.backend.kernel import Kernel
+from reflexdsl.lang.backend.lower import lower
+from reflexdsl.lang.checks.registry import check_slots, run_checks
 from reflexdsl.lang.diagnostics import Diagnostic, ReflexError, make
-from reflexdsl.lang.kernel import Kernel
-from reflexdsl.lang.lower import lower
-from reflexdsl.lang.model import Topology
-from reflexdsl.lang.syntax import parse
-from reflexdsl.lang.transforms import resolve
+from reflexdsl.lang.frontend.build import build
+from reflexdsl.lang.frontend.syntax import parse
+from reflexdsl.lang.model.fingerprint import structure_hash as _structure_hash
+from reflexdsl.lang.model.topology import Topology
+from reflexdsl.lang.passes.pipeline import resolve
 
 
 def read_source(path: str | os.PathLike) -> str:
@@ -75,3 +76,9 @@ def compile(topo: Topology, dt: float = 0.005, n_envs: int = 1, residual: list[s
         raise ValueError(f"dt must be a positive number of seconds, not {dt!r}")
     plan = lower(resolved, dt=dt, residual=residual)
     return Kernel(plan, n_envs=n_envs)
+
+
+def structure_hash(topo: Topology) -> str:
+    """The topology's structure hash (model/fingerprint.py), the `topology_hash` of plans and parameter files;
+    the passes run first when `topo` is not resolved yet."""
+    return _structure_hash(resolve(topo))

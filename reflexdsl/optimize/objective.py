@@ -1,6 +1,6 @@
 """The gait objective CMA-ES minimizes: survive, hold the target speed, walk cheaply and softly.
 
-In the spirit of SCONE's gait measure (reference h0918.md end of §8). Every term and weight is listed in
+In the spirit of SCONE's gait measure (docs/MODEL.md, "SCONE's gait measure"). Every term and weight is listed in
 `ObjectiveWeights` and documented in docs/OPTIMIZE.md. The human reference bands stay out of the objective,
 as in the paper: they are for evaluation only.
 
@@ -163,9 +163,11 @@ def perturbed_episodes(settings: EpisodeSettings, offsets: dict[str, float], pel
     return out
 
 
-def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPerturbation | None = None) -> dict:
-    """Simulate one episode and return its cost terms and summary (the kernel's inputs are kept only when the
-    slot-activity term is on)."""
+def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPerturbation | None = None,
+                keep_inputs: bool = False) -> dict:
+    """Simulate one episode and return its cost terms and summary.  The kernel's inputs per control step
+    (sensors, phases, residual actions) are recorded when the slot-activity term needs them, and returned as
+    "inputs" with `keep_inputs`."""
     w = settings.weights
     walker.reset(init, settings.target_speed)
     n_steps = int(round(settings.duration_s / walker.control_dt))
@@ -173,7 +175,7 @@ def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPertu
     n_slots = len(kernel.residual_names)
     actions = (perturbation.actions(n_steps, n_slots, walker.control_dt, settings.slot_ou_tau_s)
                if perturbation is not None else None)
-    record = w.slot_activity > 0 and n_slots > 0
+    record = keep_inputs or (w.slot_activity > 0 and n_slots > 0)
     if record:
         sensors = {key: np.zeros((n_steps, value.size)) for key, value in walker.sensors.items()}
         phases = np.zeros((n_steps, 2), dtype=np.intp)
@@ -232,20 +234,26 @@ def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPertu
         "joint_limit": w.joint_limit * limit / n,
         "pitch": w.pitch * pitch / n,
     }
+    inputs = None
     if record:
+        inputs = {"sensors": {k: v[:steps] for k, v in sensors.items()}, "phases": phases[:steps],
+                  "residual": None if actions is None else actions[:steps]}
+    if w.slot_activity > 0 and n_slots > 0:
         terms["slot_activity"] = w.slot_activity * slot_silence(
-            kernel, {k: v[:steps] for k, v in sensors.items()}, phases[:steps],
-            None if actions is None else actions[:steps], w.slot_min_share)
+            kernel, inputs["sensors"], inputs["phases"], inputs["residual"], w.slot_min_share)
     if not all(math.isfinite(v) for v in terms.values()):
         terms = {k: (v if math.isfinite(v) else 1e3) for k, v in terms.items()}
-    return {"cost": float(sum(terms.values())), "terms": terms, "time": t_end, "survived": bool(survived),
-            "speed": float(mean_speed), "error": walker.error}
+    out = {"cost": float(sum(terms.values())), "terms": terms, "time": t_end, "survived": bool(survived),
+           "speed": float(mean_speed), "error": walker.error}
+    if keep_inputs:
+        out["inputs"] = inputs
+    return out
 
 
 def slot_silence(kernel, sensors, phases, actions, min_share: float) -> float:
     """Σ over slots of how far the share of group time in which the slot's terms are active falls short of
     `min_share` (0 when every slot is alive)."""
-    from reflexdsl.lang.activity import active_share, sensor_rows, slot_terms, trace_terms
+    from reflexdsl.lang.backend.activity import active_share, sensor_rows, slot_terms, trace_terms
 
     plan = kernel.plan
     trace = trace_terms(plan, kernel.params, sensor_rows(plan, sensors), phases, actions)

@@ -1,7 +1,9 @@
-"""`reflexdsl bench train` reports one row per configuration; bad options are refused. No timed asserts."""
+"""`reflexdsl bench train` reports one row per configuration (a table, or JSON); bad options are refused. No
+timed asserts."""
 
 from __future__ import annotations
 
+import json
 import re
 
 import pytest
@@ -9,17 +11,28 @@ import pytest
 from reflexdsl.cli import main
 
 
+@pytest.mark.slow
 def test_bench_train_reports_every_configuration(capsys):
     assert main(["bench", "train", "--env-id", "Pendulum-v1", "--steps", "2000", "--envs", "1,2",
-                 "--vector", "sync,async", "--schedule", "rounds,spread"]) == 0
+                 "--vector", "sync,async", "--schedule", "rounds"]) == 0
     out = capsys.readouterr().out
-    rows = re.findall(r"^\s+(\d+)\s+(sync|async)\s+(rounds|spread)\s+1\s+(\d+)\s+([\d.]+)\s+([\d.]+)\s+([\d.]+)",
+    assert "machine: " in out and "steps/s" in out
+    rows = re.findall(r"^\s+(\d+)\s+(sync|async)\s+(rounds)\s+1\s+(\d+)\s+([\d.]+)\s+([\d.]+)\s+([\d.]+)",
                       out, flags=re.M)
-    # async needs 2+ envs and spread needs async: 1 sync rounds, 2 sync rounds, 2 async rounds, 2 async spread
-    assert [r[:3] for r in rows] == [("1", "sync", "rounds"), ("2", "sync", "rounds"), ("2", "async", "rounds"),
-                                    ("2", "async", "spread")]
+    # async needs 2+ envs: 1 sync, 2 sync, 2 async
+    assert [r[:3] for r in rows] == [("1", "sync", "rounds"), ("2", "sync", "rounds"), ("2", "async", "rounds")]
     for _, _, _, steps_per_s, sim, act, update in rows:
         assert int(steps_per_s) > 0 and 0 < float(sim) + float(act) + float(update) <= 100.5
+
+
+def test_bench_train_json(capsys):
+    assert main(["bench", "train", "--env-id", "Pendulum-v1", "--steps", "2000", "--envs", "1",
+                 "--vector", "sync", "--schedule", "rounds", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["bench"] == "train" and report["steps"] == 2000 and "torch" in report["machine"]
+    (row,) = report["rows"]
+    assert (row["envs"], row["vector"], row["schedule"], row["threads"]) == (1, "sync", "rounds", 1)
+    assert row["steps_per_s"] > 0 and row["ms_per_minibatch"] > 0
 
 
 @pytest.mark.parametrize("argv, message", [

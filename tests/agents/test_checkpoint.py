@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+
 from reflexdsl.agents.checkpoint import (
     CheckpointError,
     checkpoint_path,

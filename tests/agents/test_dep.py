@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from reflexdsl.agents.config import DEPConfig
 from reflexdsl.agents.dep import DEP, DEPSwitch
 

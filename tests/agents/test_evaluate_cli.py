@@ -6,7 +6,6 @@ import json
 from pathlib import Path
 
 import pytest
-from agents_support import fails
 
 from reflexdsl.cli import main
 
@@ -57,19 +56,19 @@ def test_evaluate_takes_the_walk_scenarios(runs, capsys):
     assert "target 1.00 m/s" in text and "start noise 0 rad / 0 rad/s, left leg" in text
 
 
-def test_bad_inputs(runs, tmp_path, capsys):
+def test_bad_inputs(runs, tmp_path, capsys, fails):
     residual = str(runs / "residual")
-    fails(capsys, ["evaluate", str(tmp_path / "nope")], 1, "no such policy file or run directory")
-    fails(capsys, ["evaluate", str(runs / "direct")], 1, "'direct' policy has no nominal controller")
-    fails(capsys, ["evaluate", residual, "--episodes", "0"], 2, "--episodes must be at least 1")
-    fails(capsys, ["evaluate", residual, "--speed", "-1"], 2, "--speed must be a positive number")
-    fails(capsys, ["evaluate", residual, "--noise", "-1", "0"], 2, "--noise takes two standard deviations")
-    fails(capsys, ["evaluate", residual, "--weakness", "bicep=0.5"], 2, "unknown muscle 'bicep'")
-    fails(capsys, ["evaluate", residual, "--episodes", "lots"], 2, "invalid int value")
-    fails(capsys, ["evaluate", residual, "--legs", "both"], 2, "invalid choice: 'both'")
+    fails(["evaluate", str(tmp_path / "nope")], 1, "no such policy file or run directory")
+    fails(["evaluate", str(runs / "direct")], 1, "'direct' policy has no nominal controller")
+    fails(["evaluate", residual, "--episodes", "0"], 2, "--episodes must be at least 1")
+    fails(["evaluate", residual, "--speed", "-1"], 2, "--speed must be a positive number")
+    fails(["evaluate", residual, "--noise", "-1", "0"], 2, "--noise takes two standard deviations")
+    fails(["evaluate", residual, "--weakness", "bicep=0.5"], 2, "unknown muscle 'bicep'")
+    fails(["evaluate", residual, "--episodes", "lots"], 2, "invalid int value")
+    fails(["evaluate", residual, "--legs", "both"], 2, "invalid choice: 'both'")
     broken = tmp_path / "broken.ckpt"
     broken.write_bytes(b"not a checkpoint")
-    fails(capsys, ["evaluate", str(broken)], 1, str(broken))
+    fails(["evaluate", str(broken)], 1, str(broken))
 
 
 def test_the_shipped_policy_folder_loads_and_walks(capsys):
@@ -120,10 +119,10 @@ def test_checkpoints_compares_every_checkpoint_on_validation_starts(runs, tmp_pa
     assert f"1 checkpoint from step {steps[1]}, starts 7..7" in capsys.readouterr().out
 
 
-def test_checkpoints_bad_inputs(runs, capsys):
+def test_checkpoints_bad_inputs(runs, capsys, fails):
     ckpt = str(sorted((runs / "residual" / "checkpoints").iterdir())[-1])
-    fails(capsys, ["evaluate", ckpt, "--checkpoints"], 1, "--checkpoints needs a run folder")
-    fails(capsys, ["evaluate", str(runs / "residual"), "--checkpoints", "--from-step", "900"], 1,
+    fails(["evaluate", ckpt, "--checkpoints"], 1, "--checkpoints needs a run folder")
+    fails(["evaluate", str(runs / "residual"), "--checkpoints", "--from-step", "900"], 1,
           "no checkpoint at or after step 900", "--keep-checkpoints 0")
-    fails(capsys, ["evaluate", str(runs / "direct"), "--checkpoints", "--duration", "1"], 1,
+    fails(["evaluate", str(runs / "direct"), "--checkpoints", "--duration", "1"], 1,
           "'direct' policy has no nominal controller")

@@ -10,9 +10,10 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from torch import nn
+
 from reflexdsl.agents.config import MPOConfig
 from reflexdsl.agents.mpo import MPO, action_bound_cost, constraint_losses, e_step, gaussian_kl, positive
-from torch import nn
 
 torch.set_num_threads(1)
 

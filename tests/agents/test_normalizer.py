@@ -7,6 +7,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+
 from reflexdsl.agents.normalizer import ObservationNormalizer
 
 batches = st.lists(arrays(np.float64, st.tuples(st.integers(1, 20), st.just(3)),

@@ -13,9 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from agents_support import fails
-from reflexdsl.agents.checkpoint import list_checkpoints, load_checkpoint
 
+from reflexdsl.agents.checkpoint import list_checkpoints, load_checkpoint
 from reflexdsl.cli import main
 
 REPO = Path(__file__).resolve().parents[2]
@@ -56,8 +55,8 @@ def rows(path: Path) -> list[dict[str, str]]:
     (["--mode", "residual", "--topology", TOPOLOGY, "--env-kwarg", "position_noise=\"x\"", "--steps", "10"], 2,
      ["walker residual", "hint: check the --env-kwarg values"]),
 ])
-def test_bad_options(tmp_path, capsys, argv, code, messages):
-    fails(capsys, ["train", *argv, "--out", str(tmp_path / "run")], code, *messages)
+def test_bad_options(tmp_path, capsys, argv, code, messages, fails):
+    fails(["train", *argv, "--out", str(tmp_path / "run")], code, *messages)
     assert not (tmp_path / "run").exists()  # nothing written for a refused command
 
 
@@ -69,22 +68,22 @@ def test_env_kwargs_reach_the_env_and_the_policy(tmp_path):
     assert load_policy(out).config["env_kwargs"] == {"g": 9.0}
 
 
-def test_speed_message(tmp_path, capsys):
-    fails(capsys, ["train", "--mode", "residual", "--topology", TOPOLOGY, "--speed", "0", "--steps", "10",
+def test_speed_message(tmp_path, capsys, fails):
+    fails(["train", "--mode", "residual", "--topology", TOPOLOGY, "--speed", "0", "--steps", "10",
                    "--out", str(tmp_path / "r")], 2, "--speed must be a positive speed in m/s, got 0.0")
 
 
-def test_existing_run_folder_needs_resume(tmp_path, capsys):
+def test_existing_run_folder_needs_resume(tmp_path, capsys, fails):
     (tmp_path / "run").mkdir()
     (tmp_path / "run" / "notes.txt").write_text("mine")
-    fails(capsys, ["train", "--env-id", "Pendulum-v1", "--steps", "10", "--out", str(tmp_path / "run")], 2,
+    fails(["train", "--env-id", "Pendulum-v1", "--steps", "10", "--out", str(tmp_path / "run")], 2,
           "already exists and is not empty", "hint: add --resume")
 
 
-def test_resume_without_a_run_or_a_checkpoint(tmp_path, capsys):
-    fails(capsys, ["train", "--steps", "10", "--resume", "--out", str(tmp_path / "none")], 2, "no run folder")
+def test_resume_without_a_run_or_a_checkpoint(tmp_path, capsys, fails):
+    fails(["train", "--steps", "10", "--resume", "--out", str(tmp_path / "none")], 2, "no run folder")
     (tmp_path / "empty").mkdir()
-    fails(capsys, ["train", "--steps", "10", "--resume", "--out", str(tmp_path / "empty")], 2, "no checkpoint in")
+    fails(["train", "--steps", "10", "--resume", "--out", str(tmp_path / "empty")], 2, "no checkpoint in")
 
 
 @pytest.fixture(scope="module")
@@ -136,24 +135,25 @@ def test_resume_with_the_replay_buffer_keeps_learning_at_once(tmp_path):
     assert after["counters"]["updates"] > before["counters"]["updates"]
 
 
-def test_resume_refuses_changed_settings(short_run, capsys):
-    fails(capsys, ["train", "--steps", "900", "--seed", "5", "--resume", "--out", str(short_run)], 2,
+def test_resume_refuses_changed_settings(short_run, capsys, fails):
+    fails(["train", "--steps", "900", "--seed", "5", "--resume", "--out", str(short_run)], 2,
           "with --seed 0, not 5", "hint: drop --seed")
-    fails(capsys, ["train", "--steps", "900", "--set", "mpo.batch_size=8", "--resume", "--out", str(short_run)], 2,
+    fails(["train", "--steps", "900", "--set", "mpo.batch_size=8", "--resume", "--out", str(short_run)], 2,
           "--set is not allowed")
-    fails(capsys, ["train", "--mode", "direct", "--steps", "900", "--resume", "--out", str(short_run)], 2,
+    fails(["train", "--mode", "direct", "--steps", "900", "--resume", "--out", str(short_run)], 2,
           "--mode")
 
 
-def test_a_corrupt_checkpoint_is_reported(short_run, tmp_path, capsys):
+def test_a_corrupt_checkpoint_is_reported(short_run, tmp_path, capsys, fails):
     run = tmp_path / "run"
     subprocess.run(["cp", "-r", str(short_run), str(run)], check=True)
     newest = list_checkpoints(run)[-1][1]
     newest.write_bytes(newest.read_bytes()[:-1000])
-    fails(capsys, ["train", "--steps", "900", "--resume", "--out", str(run)], 1,
+    fails(["train", "--steps", "900", "--resume", "--out", str(run)], 1,
           "is corrupt: its checksum does not match", "hint: delete it to resume from step_000000000200.ckpt")
 
 
+@pytest.mark.slow
 def test_interrupted_run_saves_a_checkpoint_and_resumes(tmp_path):
     """Ctrl-C: the run saves where it is and exits 130; --resume continues from that step."""
     run = tmp_path / "run"
@@ -176,23 +176,28 @@ def test_interrupted_run_saves_a_checkpoint_and_resumes(tmp_path):
     assert max(s for s, _ in list_checkpoints(run)) == step + 100
 
 
-def test_spread_schedule_is_reproducible_and_runs_as_many_updates(tmp_path):
-    """Updates spread between async env steps: the same seed gives bitwise the same run, and the
-    number of minibatches matches the reference rounds' but for the first round, which "rounds" runs
-    at once when learning starts and "spread" earns over the next steps_between_batches steps."""
-    def train(name, *extra):
-        out = tmp_path / name
-        assert main(["train", *QUICK, "--steps", "400", "--envs", "2", "--eval-every", "0", *extra,
-                     "--out", str(out)]) == 0
-        return load_checkpoint(list_checkpoints(out)[-1][1])
+# final actor and critic weight sums of a 600-step run per schedule, recorded before the schedules moved out of
+# the trainer (agents/schedules.py): any change in which minibatch runs when, on which data, changes them
+SCHEDULE_REFERENCE = {"rounds": (-5.721439012966584, 7.101043725910131),
+                      "overlap": (-5.613135667445022, 7.1090106137271505)}
 
-    first = train("a", "--vector", "async", "--schedule", "spread")
-    second = train("b", "--vector", "async", "--schedule", "spread")
-    rounds = train("c", "--vector", "sync", "--schedule", "rounds")
-    assert first["options"]["schedule"] == "spread" and rounds["options"]["schedule"] == "rounds"
-    for key, value in first["agent"]["actor"].items():
-        assert torch.equal(second["agent"]["actor"][key], value)
-    assert 0 <= rounds["counters"]["updates"] - first["counters"]["updates"] <= 2 + 1  # batch_iterations = 2
+
+@pytest.mark.parametrize("schedule", SCHEDULE_REFERENCE)
+def test_each_schedule_reproduces_its_recorded_run(tmp_path, schedule):
+    out = tmp_path / schedule
+    assert main(["train", *QUICK, "--steps", "600", "--envs", "2", "--eval-every", "300", "--schedule", schedule,
+                 "--out", str(out)]) == 0
+    payload = load_checkpoint(list_checkpoints(out)[-1][1])
+    sums = tuple(sum(float(v.double().sum()) for v in payload["agent"][part].values()) for part in ("actor", "critic"))
+    assert payload["counters"]["updates"] == 22  # 2 minibatches per 50 steps from step 100 on, 11 groups
+    assert sums == pytest.approx(SCHEDULE_REFERENCE[schedule], rel=1e-9, abs=0)
+
+
+def test_schedules_are_the_cli_choices():
+    from reflexdsl.agents.config import SCHEDULES
+    from reflexdsl.agents.schedules import SCHEDULE_TYPES
+
+    assert tuple(SCHEDULE_TYPES) == SCHEDULES
 
 
 def test_overlap_schedule_is_reproducible_and_runs_the_reference_rounds(tmp_path):
@@ -249,8 +254,8 @@ def test_actor_delay_trains_only_the_critic_first(tmp_path):
     assert row["critic/loss"] and not row.get("actor/kl_mean")
 
 
-def test_negative_actor_delay_is_refused(capsys):
-    fails(capsys, ["train", *QUICK, "--steps", "300", "--set", "mpo.actor_delay_steps=-1", "--out", "x"], 2,
+def test_negative_actor_delay_is_refused(capsys, fails):
+    fails(["train", *QUICK, "--steps", "300", "--set", "mpo.actor_delay_steps=-1", "--out", "x"], 2,
           "mpo.actor_delay_steps")
 
 
@@ -269,6 +274,7 @@ def learned(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_mpo_learns_pendulum(learned):
     evals = rows(learned / "eval.csv")
     before, after = float(evals[0]["return"]), float(evals[-1]["return"])
@@ -277,8 +283,10 @@ def test_mpo_learns_pendulum(learned):
     assert after > -600 and after - before > 500, (before, after)
 
 
+@pytest.mark.slow
 def test_loaded_policy_acts_like_the_evaluated_one(learned):
     import gymnasium as gym
+
     from reflexdsl.agents import load_policy
     from reflexdsl.agents.evaluation import run_episodes
     from reflexdsl.agents.trainer import EVAL_SEED_OFFSET
@@ -309,38 +317,17 @@ def test_load_policy_reports_bad_paths(tmp_path):
         load_policy(tmp_path / "x.ckpt")
 
 
-def test_correlated_exploration_keeps_the_policy_marginal_and_persists():
-    """z <- rho z + sqrt(1 - rho^2) eps: unit variance in every step, lag-1 correlation rho; rho = 0 hands
-    the draw back to the agent (the reference's independent samples)."""
-    from types import SimpleNamespace
+def test_a_retired_option_loads_when_it_was_off_and_is_refused_when_it_was_on():
+    """The shipped policy's config names mpo.exploration_correlation and mpo.bf16_target_values (removed) at
+    their off values."""
+    from reflexdsl.agents.config import RETIRED_MPO_OPTIONS, HyperParameters, MPOConfig
 
-    from reflexdsl.agents.config import HyperParameters
-    from reflexdsl.agents.trainer import Trainer
-
-    hparams = HyperParameters()
-    hparams.mpo.exploration_correlation = 0.9
-    state = SimpleNamespace(hparams=hparams, noise=None, noise_rng=np.random.default_rng(0), act_dim=3)
-    draws = np.array([Trainer._exploration_noise(state, 2) for _ in range(20000)])  # (T, envs, act)
-    assert draws.shape == (20000, 2, 3)
-    assert np.allclose(draws.std(axis=0), 1.0, atol=0.1)
-    lag1 = np.mean(draws[1:] * draws[:-1]) / np.mean(draws**2)
-    assert lag1 == pytest.approx(0.9, abs=0.02)
-    hparams.mpo.exploration_correlation = 0.0
-    assert Trainer._exploration_noise(state, 2) is None
-
-
-def test_correlated_exploration_trains_and_resumes(tmp_path):
-    out = tmp_path / "run"
-    assert main(["train", *QUICK, "--steps", "300", "--eval-every", "0", "--checkpoint-every", "150",
-                 "--set", "mpo.exploration_correlation=0.95", "--out", str(out)]) == 0
-    payload = load_checkpoint(list_checkpoints(out)[-1][1])
-    assert payload["noise"]["state"].shape == (1, 1)
-    assert main(["train", "--steps", "400", "--resume", "--out", str(out)]) == 0
-
-
-def test_bad_exploration_correlation_is_refused(capsys):
-    fails(capsys, ["train", *QUICK, "--steps", "300", "--set", "mpo.exploration_correlation=1", "--out", "x"], 2,
-          "mpo.exploration_correlation must lie in [0, 1)")
+    saved = HyperParameters().to_dict()
+    saved["mpo"].update(RETIRED_MPO_OPTIONS)
+    assert HyperParameters.from_dict(saved).mpo == MPOConfig()
+    saved["mpo"]["exploration_correlation"] = 0.9
+    with pytest.raises(TypeError, match="mpo.exploration_correlation.*options-before-cleanup"):
+        HyperParameters.from_dict(saved)
 
 
 def test_keep_checkpoints_zero_keeps_every_checkpoint(tmp_path):
@@ -352,11 +339,12 @@ def test_keep_checkpoints_zero_keeps_every_checkpoint(tmp_path):
     assert [step for step, _ in list_checkpoints(out)] == [400, 500]
 
 
-def test_negative_keep_checkpoints_is_refused(capsys):
-    fails(capsys, ["train", *QUICK, "--steps", "300", "--keep-checkpoints", "-1", "--out", "x"], 2,
+def test_negative_keep_checkpoints_is_refused(capsys, fails):
+    fails(["train", *QUICK, "--steps", "300", "--keep-checkpoints", "-1", "--out", "x"], 2,
           "must be zero or a positive whole number")
 
 
+@pytest.mark.slow
 def test_init_from_starts_a_new_run_with_the_trained_networks(learned, tmp_path, capsys):
     """A warm start carries the networks, duals and observation statistics over: before its own updates begin
     the new run evaluates exactly like its source did; its counters, optimizers and learning rates are its own."""
@@ -385,21 +373,21 @@ def read_config(run: Path) -> dict:
     return json.loads((run / "config.json").read_text())
 
 
-def test_init_from_bad_inputs(short_run, tmp_path, capsys):
+def test_init_from_bad_inputs(short_run, tmp_path, capsys, fails):
     ckpt = str(list_checkpoints(short_run)[-1][1])
     out = tmp_path / "new"
-    fails(capsys, ["train", *QUICK, "--steps", "300", "--init-from", str(tmp_path / "none"), "--out", str(out)], 1,
+    fails(["train", *QUICK, "--steps", "300", "--init-from", str(tmp_path / "none"), "--out", str(out)], 1,
           "no such policy file or run folder")
-    fails(capsys, ["train", "--steps", "900", "--resume", "--init-from", ckpt, "--out", str(short_run)], 2,
+    fails(["train", "--steps", "900", "--resume", "--init-from", ckpt, "--out", str(short_run)], 2,
           "--init-from starts a new run")
-    fails(capsys, ["train", *QUICK, "--steps", "300", "--set", "mpo.hidden_sizes=16,16", "--init-from", ckpt,
+    fails(["train", *QUICK, "--steps", "300", "--set", "mpo.hidden_sizes=16,16", "--init-from", ckpt,
                    "--out", str(out)], 2, "its networks do not fit this run's")
-    fails(capsys, ["train", *QUICK[2:], "--env-id", "MountainCarContinuous-v0", "--steps", "300", "--init-from",
+    fails(["train", *QUICK[2:], "--env-id", "MountainCarContinuous-v0", "--steps", "300", "--init-from",
                    ckpt, "--out", str(out)], 2, "it has 3 observations and 1 actions, this env 2 and 1")
     broken = tmp_path / "broken.ckpt"
     broken.write_bytes(Path(ckpt).read_bytes()[:-10])
-    fails(capsys, ["train", *QUICK, "--steps", "300", "--init-from", str(broken), "--out", str(out)], 1, "corrupt")
-    fails(capsys, ["train", "--mode", "residual", "--topology", TOPOLOGY, "--steps", "300", "--init-from", ckpt,
+    fails(["train", *QUICK, "--steps", "300", "--init-from", str(broken), "--out", str(out)], 1, "corrupt")
+    fails(["train", "--mode", "residual", "--topology", TOPOLOGY, "--steps", "300", "--init-from", ckpt,
                    "--out", str(out)], 2, "it was trained in mode gym, this run is residual")
     assert not out.exists()  # nothing written for a refused start
 

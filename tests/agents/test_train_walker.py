@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from reflexdsl.agents import load_policy
 from reflexdsl.agents.checkpoint import list_checkpoints, load_checkpoint
-
 from reflexdsl.cli import main
 
 REPO = Path(__file__).resolve().parents[2]
@@ -48,7 +48,7 @@ def test_walker_modes_train_evaluate_and_load(tmp_path, mode, act_dim):
 def test_dep_mode_prefills_with_dep_then_mixes(tmp_path):
     out = tmp_path / "dep"
     assert main(["train", "--mode", "dep", *QUICK, "--set", "dep.steps_dep_only=120",
-                 "--set", "dep.intervention_proba=0.2", "--steps", "400", "--envs", "2", "--vector", "async", "--schedule", "spread",
+                 "--set", "dep.intervention_proba=0.2", "--steps", "400", "--envs", "2", "--vector", "async", "--schedule", "rounds",
                  "--eval-every", "0", "--log-every", "200", "--save-replay", "--out", str(out)]) == 0
     payload = load_checkpoint(list_checkpoints(out)[-1][1])
     actions = payload["replay"]["actions"]

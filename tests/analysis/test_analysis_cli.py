@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-from analysis_helpers import with_columns
 
 from reflexdsl.analysis.synthetic import synthetic_gait
 from reflexdsl.cli import main
@@ -75,7 +74,7 @@ def test_a_file_that_is_not_a_trajectory(tmp_path, capsys):
     assert code == 1 and "no 'endheader' line" in err
 
 
-def test_a_walk_without_heel_strikes(tmp_path, capsys):
+def test_a_walk_without_heel_strikes(tmp_path, capsys, with_columns):
     walk = synthetic_gait()
     path = with_columns(walk, grf_r_y=np.zeros_like(walk.time)).save(tmp_path / "fallen.sto")
     code, err = run_error([str(path), "--out", str(tmp_path / "o")], capsys)
@@ -88,7 +87,7 @@ def test_a_walk_too_short_to_analyse(tmp_path, capsys):
     assert code == 1 and "too few gait cycles" in err
 
 
-def test_a_walk_missing_columns(tmp_path, capsys):
+def test_a_walk_missing_columns(tmp_path, capsys, with_columns):
     path = with_columns(synthetic_gait(), drop=("ankle_angle_r",)).save(tmp_path / "partial.sto")
     code, err = run_error([str(path), "--out", str(tmp_path / "o")], capsys)
     assert code == 1 and "lacks column(s) ankle_angle_r" in err

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
@@ -30,6 +32,7 @@ def test_synthetic_walk_example(tmp_path):
         p.name for p in tmp_path.iterdir()}
 
 
+@pytest.mark.slow
 def test_compare_runs_example(tmp_path):
     out = run_example("analysis_compare_runs.py", tmp_path)
     runs = json.loads((tmp_path / "metrics.json").read_text())["runs"]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from analysis_helpers import shipped_band_document, with_columns
 
 from reflexdsl.analysis import analyse, gait_metrics
 from reflexdsl.analysis.synthetic import synthetic_gait
@@ -48,7 +47,7 @@ def test_a_left_leg_offset_shows_as_its_waveform_difference():
     assert m["dy_hip_deg"] == pytest.approx(0.0, abs=1e-9)
 
 
-def test_a_profile_shifted_out_by_half_a_band_width_scores_50(band_doc, write_band):
+def test_a_profile_shifted_out_by_half_a_band_width_scores_50(band_doc, write_band, with_columns):
     band = write_band(constant_band(band_doc, "hip_flexion_deg", 0.0, 10.0))
     walk = synthetic_gait()
     hip = np.full_like(walk.time, 15.0 / 57.3)
@@ -57,8 +56,8 @@ def test_a_profile_shifted_out_by_half_a_band_width_scores_50(band_doc, write_ba
     assert m["score_avg"] == pytest.approx((50.0 + 200.0) / 3, abs=1e-9)
 
 
-def test_a_shift_against_the_shipped_band_gives_the_oracle_score():
-    doc = shipped_band_document()["channels"]["hip_flexion_deg"]
+def test_a_shift_against_the_shipped_band_gives_the_oracle_score(band_doc):
+    doc = band_doc["channels"]["hip_flexion_deg"]
     walked = np.array(doc["mean"]) + 12.0
     walked[100] = walked[0]  # a walk is periodic; the band's mean is not quite (33.0 vs 32.0 deg)
     expected = oracle_score(walked, doc["min"], doc["max"])
@@ -67,7 +66,7 @@ def test_a_shift_against_the_shipped_band_gives_the_oracle_score():
     assert m["score_hip"] == pytest.approx(expected, abs=0.02)  # within resampling of the piecewise mean
 
 
-def test_knee_is_read_with_flexion_positive(band_doc, write_band):
+def test_knee_is_read_with_flexion_positive(band_doc, write_band, with_columns):
     walk = synthetic_gait()
     knee = np.full_like(walk.time, -0.5)  # the model's knee_angle is negative in flexion
     flexed = with_columns(walk, knee_angle_r=knee, knee_angle_l=knee)
@@ -77,8 +76,8 @@ def test_knee_is_read_with_flexion_positive(band_doc, write_band):
     assert gait_metrics(flexed, reference=mirrored)["score_knee"] == 0.0
 
 
-def test_the_ankle_is_compared_with_the_norm_plus_its_offset():
-    raw = shipped_band_document()["channels"]["ankle_dorsiflexion_deg"]
+def test_the_ankle_is_compared_with_the_norm_plus_its_offset(band_doc, with_columns):
+    raw = band_doc["channels"]["ankle_dorsiflexion_deg"]
     walk = synthetic_gait()
     neutral = np.zeros_like(walk.time)
     m = gait_metrics(with_columns(walk, ankle_angle_r=neutral, ankle_angle_l=neutral))
@@ -88,14 +87,14 @@ def test_the_ankle_is_compared_with_the_norm_plus_its_offset():
     assert abs(with_offset - without) > 10.0
 
 
-def test_degrees_use_scones_57_3(band_doc, write_band):
+def test_degrees_use_scones_57_3(band_doc, write_band, with_columns):
     walk = synthetic_gait()
     hip = np.full_like(walk.time, 0.5)  # 28.65 deg at 57.3 per rad; 28.648 at 180/pi
     band = write_band(constant_band(band_doc, "hip_flexion_deg", 28.649, 28.651))
     assert gait_metrics(with_columns(walk, hip_flexion_r=hip, hip_flexion_l=hip), reference=band)["score_hip"] == 100
 
 
-def test_speed_error_and_the_target_speed_from_metadata():
+def test_speed_error_and_the_target_speed_from_metadata(with_columns):
     walk = synthetic_gait(speed_m_s=1.05)
     m = gait_metrics(walk, target_speed=1.0)
     assert m["target_speed_m_s"] == 1.0 and m["speed_error_m_s"] == pytest.approx(0.05, abs=1e-9)
@@ -104,7 +103,7 @@ def test_speed_error_and_the_target_speed_from_metadata():
     assert gait_metrics(tagged)["speed_error_m_s"] == pytest.approx(0.15, abs=1e-9)
 
 
-def test_residual_rms_per_channel():
+def test_residual_rms_per_channel(with_columns):
     walk = synthetic_gait()
     plain = gait_metrics(walk)
     assert "residual_rms" not in plain
@@ -135,14 +134,14 @@ def raises(traj, **kwargs) -> UserError:
     return err.value
 
 
-def test_no_heel_strike_is_a_clear_message():
+def test_no_heel_strike_is_a_clear_message(with_columns):
     walk = synthetic_gait()
     err = raises(with_columns(walk, grf_l_y=np.zeros_like(walk.time)))
     assert "no heel strike in synthetic: the left foot's vertical GRF (grf_l_y / body_weight_N)" in err.message
     assert err.exit_code == 1
 
 
-def test_a_foot_that_never_lifts_has_no_heel_strike():
+def test_a_foot_that_never_lifts_has_no_heel_strike(with_columns):
     walk = synthetic_gait()
     err = raises(with_columns(walk, grf_r_y=np.full_like(walk.time, 700.0)))
     assert "no heel strike" in err.message and "right foot" in err.message and err.exit_code == 1
@@ -157,19 +156,19 @@ def test_too_few_cycles_after_skipping():
     assert gait_metrics(walk, skip_first=0, skip_last=0)["n_cycles"] == 3
 
 
-def test_missing_columns_are_named():
+def test_missing_columns_are_named(with_columns):
     walk = synthetic_gait()
     err = raises(with_columns(walk, drop=("knee_angle_l", "com_pos_x")))
     assert "lacks column(s) knee_angle_l, com_pos_x" in err.message and err.exit_code == 1
 
 
-def test_missing_body_weight():
+def test_missing_body_weight(with_columns):
     walk = synthetic_gait()
     err = raises(with_columns(walk, meta={"source": "walk.sto"}))
     assert "walk.sto has no usable body_weight_N" in err.message and err.exit_code == 1
 
 
-def test_non_finite_samples_and_time_going_backwards():
+def test_non_finite_samples_and_time_going_backwards(with_columns):
     walk = synthetic_gait()
     hip = walk["hip_flexion_r"].copy()
     hip[300] = np.nan

@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-from analysis_helpers import shipped_band_document
 
 from reflexdsl.analysis import load_reference, shipped_references
 from reflexdsl.analysis.reference import CHANNELS
@@ -23,14 +22,14 @@ def test_the_shipped_band_is_bovi2011_with_101_points():
 
 def test_band_values_match_the_scone_template():
     bands = load_reference()
-    # values of SCONE's default.zml at 0 % (reference note): hip [25.2, 40.8], knee [4.4, 11.5]
+    # values of SCONE Studio's default.zml at 0 % (reflexdsl/data/SOURCES.md): hip [25.2, 40.8], knee [4.4, 11.5]
     assert (bands["hip_flexion_deg"].lower[0], bands["hip_flexion_deg"].upper[0]) == (25.2, 40.8)
     assert (bands["knee_flexion_deg"].lower[0], bands["knee_flexion_deg"].upper[0]) == (4.4, 11.5)
     assert bands["grf_vertical_bw"].upper[48] == 1.21 and bands["grf_vertical_bw"].lower[63] == 0.0
 
 
-def test_the_ankle_offset_is_added_to_the_norm_once():
-    doc = shipped_band_document()
+def test_the_ankle_offset_is_added_to_the_norm_once(band_doc):
+    doc = band_doc
     ankle = doc["channels"]["ankle_dorsiflexion_deg"]
     assert ankle["offset"] == 20.0 and ankle["min"][0] == -25.1  # the file keeps SCONE's raw norm
     band = load_reference()["ankle_dorsiflexion_deg"]

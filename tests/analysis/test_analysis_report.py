@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-from analysis_helpers import with_columns
 
 from reflexdsl.analysis import format_table, gait_metrics, run_analysis
 from reflexdsl.analysis.synthetic import synthetic_gait
@@ -61,7 +60,7 @@ def test_a_single_metrics_dict_also_formats():
     assert "| v* (m/s) | Method | v̂ (m/s) | \\|Δv\\| (m/s) | RMS a1 |" in text
 
 
-def test_residual_table_lists_every_channel(three_runs):
+def test_residual_table_lists_every_channel(three_runs, with_columns):
     walk = three_runs[0]
     with_residuals = with_columns(walk, **{f"residual.a{i}": np.full_like(walk.time, 0.1 * i) for i in (1, 2, 3, 4)})
     text = format_table(run_analysis([with_residuals, walk], labels=["rr", "plain"]))

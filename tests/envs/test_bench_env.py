@@ -1,20 +1,22 @@
-"""`reflexdsl bench env` runs its four loops and reports them; bad options are refused. No timed asserts: the
-numbers are for docs/PERFORMANCE.md, not for the test."""
+"""`reflexdsl bench env` runs its four loops and reports them (a table, or JSON); bad options are refused. No
+timed asserts: the numbers are for docs/PERFORMANCE.md, not for the test; the verdict on a goal is tested on
+given numbers, both ways."""
 
 from __future__ import annotations
 
+import json
+import math
 import re
 
 import numpy as np
 import pytest
-from envs_support import PARAMS, TOPOLOGY, make_env
-from reflexdsl.envs import bench
 
+from reflexdsl.bench import env as bench
 from reflexdsl.cli import main
 
 
-def test_bench_env_reports_every_loop_and_the_targets(capsys):
-    code = main(["bench", "env", "--topology", str(TOPOLOGY), "--params", str(PARAMS), "--steps", "60",
+def test_bench_env_reports_every_loop_and_the_targets(capsys, topology_path, params_path):
+    code = main(["bench", "env", "--topology", str(topology_path), "--params", str(params_path), "--steps", "60",
                  "--repeats", "1", "--breakdown"])
     out, err = capsys.readouterr()
     assert code == 0, err
@@ -30,17 +32,52 @@ def test_bench_env_reports_every_loop_and_the_targets(capsys):
         assert rate > 0 and realtime == pytest.approx(rate * 0.005, rel=0.01, abs=0.1)
         assert ratio == pytest.approx(rate / raw_rate, abs=0.01)
         assert 0.5 < contacts < 4  # an upright walker: one or two feet, heel and toe spheres
-    assert re.search(r"target \(issue 3\): env reflex >= 0\.7x raw -> [\d.]+x (met|MISSED); >= 50x realtime", out)
+    verdict = re.search(r"^env reflex vs raw ([\d.]+)x \(goal >= 0\.7x: (met|missed)\); realtime ([\d.]+)x "
+                        r"\(goal >= 50x: (met|missed)\)$", out, flags=re.M)
+    assert verdict, out
+    ratio, ratio_verdict, realtime, realtime_verdict = verdict.groups()
+    # the printed verdicts follow the printed numbers (either way: the test does not time anything)
+    assert float(ratio) == pytest.approx(rows["env, reflex mode"][2], abs=0.011)  # both rounded for print
+    assert float(realtime) == pytest.approx(rows["env, reflex mode"][1], abs=0.06)
+    assert ratio_verdict == ("met" if float(ratio) >= 0.7 else "missed")
+    assert realtime_verdict == ("met" if float(realtime) >= 50 else "missed")
+    assert "issue" not in out
     assert "machine: " in out and "breakdown, microseconds per control step" in out
 
 
-def test_replayed_states_are_the_walkers_states():
+def test_bench_env_json_holds_the_rows_and_the_ratios(capsys, topology_path, params_path):
+    assert main(["bench", "env", "--topology", str(topology_path), "--params", str(params_path), "--steps", "30",
+                 "--repeats", "1", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["bench"] == "env" and report["steps"] == 30 and report["machine"]["cpus"] >= 1
+    rows = {row["name"]: row for row in report["rows"]}
+    assert list(rows) == [bench.RAW, bench.WALKER, bench.REFLEX, "env, residual mode (a = 0.5)"]
+    assert rows[bench.RAW]["vs_raw"] == 1.0
+    raw_rate = rows[bench.RAW]["rate"]
+    for row in rows.values():  # measured columns present, finite and positive; the ratios computed from them
+        assert row["control_steps"] >= 30 and math.isfinite(row["seconds"]) and row["seconds"] > 0
+        assert row["rate"] == pytest.approx(row["control_steps"] / row["seconds"], rel=1e-12)
+        assert row["realtime"] == pytest.approx(row["rate"] * report["control_dt_ms"] / 1e3, rel=1e-12)
+        assert row["vs_raw"] == pytest.approx(row["rate"] / raw_rate, rel=1e-12)
+        assert 0.5 < row["mean_contacts"] < 4  # an upright walker: one or two feet, heel and toe spheres
+    ratios = {r["name"]: r for r in report["ratios"]}
+    assert ratios["env reflex vs raw"]["value"] == rows[bench.REFLEX]["vs_raw"]
+    assert ratios["realtime"]["value"] == rows[bench.REFLEX]["realtime"]
+    assert report["breakdown"] is None and report["profile"] is None
+
+
+@pytest.mark.parametrize(("value", "met"), [(0.69, False), (0.7, True), (0.9, True)])
+def test_a_goal_is_met_only_at_or_above_it(value, met):
+    assert bench.Ratio("env reflex vs raw", value, bench.GOALS["env reflex vs raw"]).met is met
+
+
+def test_replayed_states_are_the_walkers_states(make_env):
     """The raw loop steps exactly the states (and controls) the reflex walker visits: replaying state k
     reproduces state k + 1."""
     import mujoco
 
     env = make_env(duration_s=100)
-    states, spec = bench._record_states(env, 80)
+    states, spec = bench.record_states(env, 80)
     m, d = env.walker.model, env.walker.data
     qpos = mujoco.mjtState.mjSTATE_QPOS
     stepped, recorded = (np.zeros(mujoco.mj_stateSize(m, qpos)) for _ in range(2))

@@ -5,20 +5,33 @@ for about 2 s."""
 from __future__ import annotations
 
 import math
+import re
+import subprocess
+import sys
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from envs_support import FALL_TIME_S, PARAMS, TOPOLOGY, make_env, rollout, zero_action
 from gymnasium.utils.env_checker import check_env
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from reflexdsl.envs import ENV_IDS
-from reflexdsl.envs.env import MODES, OBS_DIM, OBS_LAYOUT
+from reflexdsl.envs.env import MODES
 from reflexdsl.envs.model import COORDINATES, MUSCLES
+from reflexdsl.envs.observation import OBS_BLOCKS, OBS_DIM
 from reflexdsl.envs.reward import TERMS, RewardWeights, speed_reward
 from reflexdsl.envs.walker import Push
+
+REPO = Path(__file__).resolve().parents[2]
+POSITION, VELOCITY, ACTIVATION = (OBS_BLOCKS[b] for b in ("dof_position", "dof_velocity", "activation"))
+
+
+def coordinate(obs: np.ndarray, name: str) -> float:
+    return obs[POSITION][COORDINATES.index(name)]
+
 
 # The observation is unbounded by design (force and velocity sensors have no hard range); the checker warns.
 UNBOUNDED_OBS_WARNINGS = ("observation space minimum value is -infinity", "observation space maximum value is infinity")
@@ -26,7 +39,7 @@ UNBOUNDED_OBS_WARNINGS = ("observation space minimum value is -infinity", "obser
 
 # ---------------------------------------------------------------------------------------------- API
 @pytest.mark.parametrize("mode", MODES)
-def test_check_env_passes_for_every_mode(mode):
+def test_check_env_passes_for_every_mode(mode, make_env):
     env = make_env(mode, duration_s=0.5)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -35,7 +48,7 @@ def test_check_env_passes_for_every_mode(mode):
     assert unexpected == []
 
 
-def test_action_spaces_per_mode():
+def test_action_spaces_per_mode(make_env):
     assert make_env("reflex").action_space.shape == (0,)
     residual = make_env("residual")
     assert residual.action_space.shape == (4,)  # h0918_rs2 declares four residual slots
@@ -46,15 +59,28 @@ def test_action_spaces_per_mode():
 
 
 @pytest.mark.parametrize("mode", MODES)
-def test_registered_ids_build_the_same_env(mode):
-    env = gym.make(ENV_IDS[mode], topology=str(TOPOLOGY), params=str(PARAMS), duration_s=0.2)
+def test_registered_ids_build_the_same_env(mode, topology_path, params_path):
+    env = gym.make(ENV_IDS[mode], topology=str(topology_path), params=str(params_path), duration_s=0.2)
     assert env.unwrapped.mode == mode
     obs, _ = env.reset(seed=0)
     assert obs.shape == (OBS_DIM,)
     env.close()
 
 
-def test_bad_constructor_arguments_are_value_errors():
+def test_the_registered_env_builds_with_its_defaults_from_any_directory(tmp_path):
+    """The default topology is the shipped file (reflexdsl/resources.py), not a path relative to the repository:
+    a fresh interpreter in an empty folder (nothing of the checkout on its path) builds and steps the env."""
+    code = ("import gymnasium, numpy, reflexdsl.envs\n"
+            "env = gymnasium.make('reflexdsl/H0918Residual-v0', duration_s=0.1)\n"
+            "obs, _ = env.reset(seed=0)\n"
+            "obs, *_ = env.step(numpy.zeros(env.action_space.shape))\n"
+            "print(env.unwrapped.kernel.plan.name, env.action_space.shape, obs.shape)")
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["h0918_rs2", "(4,)", "(121,)"]
+
+
+def test_bad_constructor_arguments_are_value_errors(make_env):
     with pytest.raises(ValueError, match="unknown mode 'walk'"):
         make_env("walk")
     with pytest.raises(ValueError, match="target speed"):
@@ -65,7 +91,7 @@ def test_bad_constructor_arguments_are_value_errors():
         make_env(weakness={"soleus": 0.8})  # the env wants full names; the CLI expands stems
 
 
-def test_wrong_action_shape_is_a_value_error():
+def test_wrong_action_shape_is_a_value_error(make_env):
     env = make_env("residual")
     env.reset(seed=0)
     with pytest.raises(ValueError, match="4 values"):
@@ -77,7 +103,7 @@ def test_wrong_action_shape_is_a_value_error():
 
 
 # ---------------------------------------------------------------------------------------------- determinism
-def test_same_seed_gives_the_same_trajectory():
+def test_same_seed_gives_the_same_trajectory(make_env, rollout):
     env = make_env("residual", duration_s=0.5, position_noise=0.02, velocity_noise=0.1, record=True)
     rng = np.random.default_rng(3)
     actions = rng.uniform(-1, 1, (20, 4))
@@ -92,12 +118,12 @@ def test_same_seed_gives_the_same_trajectory():
         assert np.array_equal(t1[name], t2[name]), name
 
 
-def test_a_fresh_env_with_the_same_seed_matches():
+def test_a_fresh_env_with_the_same_seed_matches(make_env, rollout):
     a, b = (make_env(duration_s=0.3, position_noise=0.02) for _ in range(2))
     assert np.array_equal(rollout(a, seed=5)[0], rollout(b, seed=5)[0])
 
 
-def test_different_noise_seeds_differ_and_no_noise_ignores_the_seed():
+def test_different_noise_seeds_differ_and_no_noise_ignores_the_seed(make_env, rollout):
     noisy = make_env(duration_s=0.3, position_noise=0.02, velocity_noise=0.1)
     o1, o2 = rollout(noisy, seed=1)[0], rollout(noisy, seed=2)[0]
     assert not np.allclose(o1[0], o2[0])  # the initial states already differ
@@ -106,50 +132,58 @@ def test_different_noise_seeds_differ_and_no_noise_ignores_the_seed():
     assert np.array_equal(rollout(quiet, seed=1)[0], rollout(quiet, seed=2)[0])
 
 
-def test_random_swap_draws_the_stance_leg_from_the_seed():
+def test_random_swap_draws_the_stance_leg_from_the_seed(make_env):
     env = make_env(duration_s=0.1, random_swap=True)
-    hips = {seed: env.reset(seed=seed)[0][85 + COORDINATES.index("hip_flexion_r")] for seed in range(12)}
+    hips = {seed: coordinate(env.reset(seed=seed)[0], "hip_flexion_r") for seed in range(12)}
     assert len({round(v, 9) for v in hips.values()}) == 2  # both legs drawn across seeds
-    assert env.reset(seed=4)[0][88] == hips[4]
+    assert coordinate(env.reset(seed=4)[0], "hip_flexion_r") == hips[4]
 
 
 # ---------------------------------------------------------------------------------------------- observation
-def test_observation_blocks_hold_what_the_docs_say():
+def test_the_observation_layout_is_the_documented_one():
+    """docs/ENV.md's table of slices, read independently of the code, is envs/observation.py's layout."""
+    table = (REPO / "docs" / "ENV.md").read_text().split("## Observation", 1)[1].split("\n## ", 1)[0]
+    documented = [slice(int(a), int(b)) for a, b in re.findall(r"^\| (\d+):(\d+) \|", table, flags=re.M)]
+    assert documented == list(OBS_BLOCKS.values()) and documented[-1].stop == OBS_DIM == 121
+
+
+def test_observation_blocks_hold_what_the_docs_say(make_env, zero_action):
     env = make_env(duration_s=1.0)
     env.reset(seed=0)
     for _ in range(12):  # 0.3 s into the walk
         obs, *_ = env.step(zero_action(env))
     w = env.unwrapped.walker
     h, d = w.h, w.data
-    assert obs.shape == (OBS_DIM,) == (121,) and obs.dtype == np.float64
-    assert sum(n for _, n in OBS_LAYOUT) == OBS_DIM
+    assert obs.shape == (OBS_DIM,) and obs.dtype == np.float64
     assert env.observation_space.contains(obs)
-    np.testing.assert_array_equal(obs[0:18], w.sensors["length"][0])
-    np.testing.assert_array_equal(obs[18:36], w.sensors["velocity"][0])
-    np.testing.assert_array_equal(obs[36:54], w.sensors["force"][0])
-    assert ((obs[0:18] > 0.3) & (obs[0:18] < 1.7)).all()  # fibre lengths within MuJoCo's muscle range
-    assert ((obs[36:54] >= 0) & (obs[36:54] < 2)).all()  # muscles pull, never push
-    np.testing.assert_array_equal(obs[54:72], w.excitation)
-    quat = obs[72:76]
+    block = {name: obs[where] for name, where in OBS_BLOCKS.items()}
+    np.testing.assert_array_equal(block["fiber_length"], w.sensors["length"][0])
+    np.testing.assert_array_equal(block["fiber_velocity"], w.sensors["velocity"][0])
+    np.testing.assert_array_equal(block["muscle_force"], w.sensors["force"][0])
+    assert ((block["fiber_length"] > 0.3) & (block["fiber_length"] < 1.7)).all()  # within MuJoCo's muscle range
+    assert ((block["muscle_force"] >= 0) & (block["muscle_force"] < 2)).all()  # muscles pull, never push
+    np.testing.assert_array_equal(block["excitation"], w.excitation)
+    quat = block["torso_orientation_quat"]
     assert np.linalg.norm(quat) == pytest.approx(1.0, abs=1e-12)
     tilt = d.qpos[h.tilt_q]
     assert 2 * math.atan2(quat[3], quat[0]) == pytest.approx(tilt, abs=1e-12) and quat[1] == quat[2] == 0
-    np.testing.assert_array_equal(obs[76:79], [0.0, 0.0, d.qvel[h.tilt_v]])
+    np.testing.assert_array_equal(block["torso_angular_velocity"], [0.0, 0.0, d.qvel[h.tilt_v]])
     # feet relative to the pelvis COM, figure frame (x forward, y up, z right) = MuJoCo (x, z, −y)
+    feet = block["feet_relative_position"].reshape(2, 3)
     for k, body in enumerate(("calcn_l", "calcn_r")):
         rel = d.xipos[h.body[body]] - d.xipos[h.body["pelvis"]]
-        np.testing.assert_allclose(obs[79 + 3 * k:82 + 3 * k], [rel[0], rel[2], -rel[1]], atol=1e-12)
-    assert obs[81] < 0 < obs[84]  # left foot on the left (−z), right foot on the right
-    assert obs[80] < -0.6 and obs[83] < -0.6  # both feet well below the pelvis
+        np.testing.assert_allclose(feet[k], [rel[0], rel[2], -rel[1]], atol=1e-12)
+    assert feet[0, 2] < 0 < feet[1, 2]  # left foot on the left (−z), right foot on the right
+    assert feet[0, 1] < -0.6 and feet[1, 1] < -0.6  # both feet well below the pelvis
     coords = d.qpos[h.qpos_index].copy()
     assert coords[1] > 0.2  # the walker has moved forward ...
     coords[1] = 0.0  # ... and the observation hides it
-    np.testing.assert_array_equal(obs[85:94], coords)
-    np.testing.assert_array_equal(obs[94:103], d.qvel[h.qvel_index])
-    np.testing.assert_array_equal(obs[103:121], d.act[:18])
+    np.testing.assert_array_equal(block["dof_position"], coords)
+    np.testing.assert_array_equal(block["dof_velocity"], d.qvel[h.qvel_index])
+    np.testing.assert_array_equal(block["activation"], d.act[:18])
 
 
-def test_observation_is_a_fresh_array_every_step():
+def test_observation_is_a_fresh_array_every_step(make_env, zero_action):
     env = make_env()
     obs0, _ = env.reset(seed=0)
     kept = obs0.copy()
@@ -157,7 +191,7 @@ def test_observation_is_a_fresh_array_every_step():
     assert np.array_equal(obs0, kept) and not np.array_equal(obs0, obs1)
 
 
-def test_reset_state_is_the_walking_initial_state():
+def test_reset_state_is_the_walking_initial_state(make_env):
     env = make_env(target_speed=1.4)
     obs, info = env.reset(seed=0)
     w = env.unwrapped.walker
@@ -166,16 +200,16 @@ def test_reset_state_is_the_walking_initial_state():
     assert set(offsets) == set(COORDINATES) - {"pelvis_tx", "pelvis_ty"}
     for k, name in enumerate(COORDINATES):
         if name in offsets:
-            assert obs[85 + k] == pytest.approx(state["values"][name] + offsets[name], abs=1e-12), name
+            assert obs[POSITION][k] == pytest.approx(state["values"][name] + offsets[name], abs=1e-12), name
     literal = make_env(params=None)  # no parameter file: the figures' pose exactly
     lobs, _ = literal.reset(seed=0)
-    assert lobs[85 + 3] == state["values"]["hip_flexion_r"]
+    assert coordinate(lobs, "hip_flexion_r") == state["values"]["hip_flexion_r"]
     override = make_env(init_offsets={"knee_angle_l": -0.1})  # the keyword replaces the file's offsets
     oobs, _ = override.reset(seed=0)
-    assert oobs[85 + 7] == pytest.approx(state["values"]["knee_angle_l"] - 0.1, abs=1e-12)
-    assert oobs[85 + 3] == state["values"]["hip_flexion_r"]
-    assert obs[94 + 1] == 1.4  # forward speed = target speed
-    np.testing.assert_allclose(obs[103:121], [state["activations"][m] for m in MUSCLES])
+    assert coordinate(oobs, "knee_angle_l") == pytest.approx(state["values"]["knee_angle_l"] - 0.1, abs=1e-12)
+    assert coordinate(oobs, "hip_flexion_r") == state["values"]["hip_flexion_r"]
+    assert obs[VELOCITY][COORDINATES.index("pelvis_tx")] == 1.4  # forward speed = target speed
+    np.testing.assert_allclose(obs[ACTIVATION], [state["activations"][m] for m in MUSCLES])
     assert w.h.lowest_contact_height(w.data) == pytest.approx(0.0, abs=1e-9)  # feet just touching
     raised = make_env(pelvis_height_offset=0.02)
     raised.reset(seed=0)
@@ -184,32 +218,61 @@ def test_reset_state_is_the_walking_initial_state():
     assert info["time"] == 0.0 and info["distance"] == 0.0
 
 
-def test_swap_legs_mirrors_the_initial_state():
+def test_swap_legs_mirrors_the_initial_state(make_env):
     normal, swapped = make_env(), make_env(swap_legs=True)
     o, s = normal.reset(seed=0)[0], swapped.reset(seed=0)[0]
     for side, other in (("_r", "_l"), ("_l", "_r")):
         for name in ("hip_flexion", "knee_angle", "ankle_angle"):
-            assert s[85 + COORDINATES.index(name + side)] == o[85 + COORDINATES.index(name + other)]
-    np.testing.assert_array_equal(s[103:112], o[112:121])
+            assert coordinate(s, name + side) == coordinate(o, name + other)
+    np.testing.assert_array_equal(s[ACTIVATION][:9], o[ACTIVATION][9:])  # right leg's muscles first
 
 
 # ---------------------------------------------------------------------------------------------- reward
 @pytest.mark.parametrize("mode", MODES)
-def test_reward_is_the_sum_of_the_reported_terms(mode):
+def test_reward_is_the_papers_formula_recomputed_from_the_state(mode, make_env):
+    """Oracle: docs/ENV.md's reward with its default coefficients, recomputed term by term from the observation
+    and the walker's state after every step; the reward is the sum of the terms."""
     env = make_env(mode, duration_s=0.5)
     action = np.full(env.action_space.shape, 0.3 if mode == "residual" else 0.1)
-    _, rewards, infos, _, _ = rollout(env, action=action)
-    for reward, info in zip(rewards, infos[1:], strict=True):
-        terms = [info[f"reward/{t}"] for t in TERMS]
-        assert reward == pytest.approx(sum(terms), abs=1e-12)
-    assert infos[1]["reward/speed"] > 0 and all(info["reward/grf"] <= 0 for info in infos[1:])
-    if mode == "residual":  # the action jumps from 0 to 0.3 in the first step, then holds
-        assert infos[1]["reward/residual_change"] < 0 and infos[2]["reward/residual_change"] == 0
-    else:
-        assert all(info["reward/residual_change"] == 0 for info in infos[1:])
+    u = env.unwrapped
+    w, kernel, target = u.walker, u.kernel, u.target_speed
+    d_a = action.size or 18  # reflex mode has no action: the muscle count is over the 18 muscles
+    delta_p = np.zeros(action.size if mode == "residual" else 0)  # δp = λ p0 ⊙ a, 0 before the first step
+    obs, _ = env.reset(seed=0)
+    steps = 0
+    while True:
+        before = obs
+        obs, reward, terminated, truncated, info = env.step(action)
+        block = {name: obs[where] for name, where in OBS_BLOCKS.items()}
+        (fx_r, fy_r), (fx_l, fy_l) = w.foot_force
+        load = (math.hypot(fx_r, fy_r) + math.hypot(fx_l, fy_l)) / w.h.body_weight
+        quat = block["torso_orientation_quat"]
+        pitch = 2 * math.atan2(quat[3], quat[0])
+        vx, vy = w.com()[1]
+        new_delta_p = kernel.residual_scale * np.asarray(kernel.residual_nominal) * action if delta_p.size else delta_p
+        expected = {
+            "speed": 10.0 * (1.0 if vx >= target else math.exp(-((vx - target) ** 2))),
+            "grf": -0.07281 * max(0.0, load - 1.2),
+            "excitation_change": -0.097 * np.sum((block["excitation"] - before[OBS_BLOCKS["excitation"]]) ** 2) / 18,
+            "muscle_count": -1.57929 * np.count_nonzero(block["activation"] > 0.15) / d_a,
+            "joint_limit": -0.1307 * np.mean(np.abs(w.h.limit_torques(w.data))),
+            "pitch": -10.0 * (pitch + 0.105) ** 2,
+            "pitch_rate": -0.5 * block["torso_angular_velocity"][2] ** 2,
+            "vertical_com_velocity": -2.0 * vy**2,
+            "residual_change": -5.0 * np.sum((new_delta_p - delta_p) ** 2) / 4,
+        }
+        delta_p = new_delta_p
+        assert set(expected) == set(TERMS)
+        for term, value in expected.items():
+            assert info[f"reward/{term}"] == pytest.approx(value, rel=1e-9, abs=1e-12), (steps, term)
+        assert reward == pytest.approx(sum(expected.values()), rel=1e-9, abs=1e-12)
+        steps += 1
+        if terminated or truncated:
+            break
+    assert steps == 20
 
 
-def test_reward_coefficients_are_configurable():
+def test_reward_coefficients_are_configurable(rollout, make_env):
     base = rollout(make_env(duration_s=0.25))[2][1:]
     changed = rollout(make_env(duration_s=0.25, reward={"speed": 3.0, "pitch": 0.0, "joint_limit": 2.0}))[2][1:]
     for b, c in zip(base, changed, strict=True):
@@ -219,12 +282,12 @@ def test_reward_coefficients_are_configurable():
         assert c["reward/grf"] == b["reward/grf"]  # the physics is the same: only the weights differ
 
 
-def test_unknown_reward_coefficient_is_a_value_error():
+def test_unknown_reward_coefficient_is_a_value_error(make_env):
     with pytest.raises(ValueError, match="unknown reward coefficient.*velocity"):
         make_env(reward={"velocity": 1.0})
 
 
-def test_residual_action_zero_is_the_reflex_controller():
+def test_residual_action_zero_is_the_reflex_controller(make_env, rollout):
     reflex, residual = make_env("reflex", record=True), make_env("residual", record=True)
     o_reflex, o_residual = rollout(reflex)[0], rollout(residual)[0]
     assert np.array_equal(o_reflex, o_residual)
@@ -237,7 +300,7 @@ def test_residual_action_zero_is_the_reflex_controller():
 
 
 # ---------------------------------------------------------------------------------------------- termination
-def test_a_fall_terminates_with_a_stop_reason():
+def test_a_fall_terminates_with_a_stop_reason(make_env, rollout, fall_time_s):
     env = make_env(duration_s=4.0)
     _, _, infos, terminated, truncated = rollout(env)
     assert terminated and not truncated
@@ -245,11 +308,11 @@ def test_a_fall_terminates_with_a_stop_reason():
     assert info["stop_reason"].startswith("fell: ")
     w = env.unwrapped.walker
     assert w.fallen() and "error" not in info
-    assert FALL_TIME_S - 0.5 < info["time"] < 4.0
+    assert fall_time_s - 0.5 < info["time"] < 4.0
     assert all("stop_reason" not in i for i in infos[:-1])
 
 
-def test_nan_state_terminates_cleanly_with_an_error(tmp_path, monkeypatch):
+def test_nan_state_terminates_cleanly_with_an_error(tmp_path, monkeypatch, make_env, zero_action):
     monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory on a warning
     env = make_env()
     env.reset(seed=0)
@@ -264,7 +327,7 @@ def test_nan_state_terminates_cleanly_with_an_error(tmp_path, monkeypatch):
     assert np.isfinite(obs).all() and env.unwrapped.walker.error is None
 
 
-def test_runaway_state_terminates_cleanly_with_an_error(tmp_path, monkeypatch):
+def test_runaway_state_terminates_cleanly_with_an_error(tmp_path, monkeypatch, make_env, zero_action):
     monkeypatch.chdir(tmp_path)
     env = make_env()
     env.reset(seed=0)
@@ -274,7 +337,7 @@ def test_runaway_state_terminates_cleanly_with_an_error(tmp_path, monkeypatch):
     assert np.isfinite(obs).all()
 
 
-def test_truncation_at_the_duration():
+def test_truncation_at_the_duration(make_env, rollout):
     env = make_env(duration_s=0.1)  # 4 env steps of 25 ms
     _, rewards, infos, terminated, truncated = rollout(env)
     assert truncated and not terminated and len(rewards) == 4
@@ -282,7 +345,7 @@ def test_truncation_at_the_duration():
 
 
 # ---------------------------------------------------------------------------------------------- pushes
-def test_push_changes_the_trajectory_only_after_its_start():
+def test_push_changes_the_trajectory_only_after_its_start(make_env, rollout):
     start = 0.3
     plain = make_env(duration_s=0.6, record=True)
     pushed = make_env(duration_s=0.6, record=True, pushes=[Push(250.0, start_s=start, duration_s=0.1)])
@@ -301,7 +364,7 @@ def test_push_changes_the_trajectory_only_after_its_start():
     assert b["com_vel_x"][-1] < a["com_vel_x"][-1]  # backward push, slower walker
 
 
-def test_push_force_is_applied_exactly_during_the_pulse():
+def test_push_force_is_applied_exactly_during_the_pulse(make_env, zero_action):
     push = Push(120.0, start_s=0.1, duration_s=0.05)
     env = make_env(duration_s=0.3, frame_skip=1, pushes=[push])
     env.reset(seed=0)
@@ -321,7 +384,7 @@ def test_push_force_is_applied_exactly_during_the_pulse():
     assert on_steps == 10  # 50 ms of 5 ms control steps
 
 
-def test_periodic_pushes_repeat():
+def test_periodic_pushes_repeat(make_env, rollout):
     env = make_env(duration_s=0.75, record=True, pushes=[Push(100.0, start_s=0.1, duration_s=0.05, period_s=0.2)])
     rollout(env)
     t = env.trajectory()
@@ -357,7 +420,7 @@ def test_bad_push_values_are_value_errors():
 
 
 # ---------------------------------------------------------------------------------------------- weakness
-def test_weakness_scales_fmax_of_the_named_muscles_only():
+def test_weakness_scales_fmax_of_the_named_muscles_only(make_env, rollout):
     weak = make_env(weakness={"soleus_r": 0.83, "soleus_l": 0.83})
     nominal = make_env()
     w, n = weak.unwrapped.walker, nominal.unwrapped.walker
@@ -375,7 +438,7 @@ def test_weakness_scales_fmax_of_the_named_muscles_only():
     assert not np.allclose(rollout(weak)[0][-1], rollout(nominal)[0][-1])
 
 
-def test_weakness_does_not_leak_into_other_envs():
+def test_weakness_does_not_leak_into_other_envs(make_env):
     make_env(weakness={"vasti_r": 0.5})
     fresh = make_env()
     h = fresh.unwrapped.walker.h
@@ -390,30 +453,3 @@ def test_speed_reward_is_the_papers_below_target_and_one_above(vx, target, k):
     assert speed_reward(vx, target) == (1.0 if vx >= target else pytest.approx(math.exp(-((vx - target) ** 2))))
     sharp = speed_reward(vx, target, k)
     assert sharp == (1.0 if vx >= target else pytest.approx(math.exp(-k * (vx - target) ** 2)))
-
-
-def test_mean_speed_term_penalizes_the_windowed_mean_speed():
-    """The training-only mean_speed term is −c |v̄ − v*| with v̄ the COM's displacement over the last window
-    (or since the reset) divided by its duration; the oracle is the env's own `distance` in info."""
-    c, window_s, target = 3.0, 0.5, 1.2
-    env = make_env("reflex", reward={"mean_speed": c, "mean_speed_window_s": window_s}, target_speed=target,
-                   duration_s=1.5)
-    plain = make_env("reflex", target_speed=target, duration_s=1.5)
-    _, info = env.reset(seed=3)
-    plain.reset(seed=3)
-    dt = env.unwrapped.step_dt
-    window = round(window_s / dt)
-    distances = [info["distance"]]
-    for t in range(1, 60):
-        _, reward, terminated, _, info = env.step(zero_action(env))
-        _, plain_reward, _, _, plain_info = plain.step(zero_action(plain))
-        distances.append(info["distance"])
-        span = min(t, window)
-        expected = -c * abs((distances[t] - distances[t - span]) / (span * dt) - target)
-        assert info["reward/mean_speed"] == pytest.approx(expected, rel=1e-9, abs=1e-12)
-        assert plain_info["reward/mean_speed"] == 0.0  # off by default (the paper's reward)
-        assert reward - info["reward/mean_speed"] == pytest.approx(plain_reward, abs=1e-9)  # nothing else changes
-        if terminated:
-            break
-    with pytest.raises(ValueError, match="mean_speed_window_s must be a positive time"):
-        make_env("reflex", reward={"mean_speed": 1.0, "mean_speed_window_s": 0})

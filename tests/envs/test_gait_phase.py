@@ -1,7 +1,8 @@
-"""The gait state machine against the transitions of reference h0918.md §8."""
+"""The gait state machine against the transitions of docs/MODEL.md, "The gait state machine"."""
 
 from hypothesis import given
 from hypothesis import strategies as st
+
 from reflexdsl.envs.gait_phase import GaitPhase, GaitStateMachine, GaitThresholds
 
 P = GaitPhase
@@ -76,3 +77,13 @@ def test_phases_stay_valid_and_follow_allowed_transitions(signals):
             for before, after in zip(previous, phases, strict=True):
                 assert after in allowed[before]
         previous = phases
+
+
+def test_the_thresholds_are_the_languages_gait_settings_with_its_defaults():
+    import dataclasses
+
+    from reflexdsl.lang.model.topology import GAIT_DEFAULTS, GAIT_SETTINGS
+
+    fields = {f.name: f.default for f in dataclasses.fields(GaitThresholds)}
+    assert tuple(fields) == GAIT_SETTINGS
+    assert {k: v for k, v in fields.items() if v is not None} == GAIT_DEFAULTS  # swing follows stance (None)

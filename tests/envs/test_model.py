@@ -1,10 +1,11 @@
-"""The MuJoCo model against the figures (shared/reference/h0918.md, envs/assets/h0918_figures.json)."""
+"""The MuJoCo model against the figures (envs/assets/h0918_figures.json; their sources in docs/MODEL.md)."""
 
 import math
 
 import mujoco
 import numpy as np
 import pytest
+
 from reflexdsl.envs.model import H0918, MUSCLES, tendon_strain
 
 

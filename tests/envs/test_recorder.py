@@ -4,18 +4,19 @@ simulation, and exact (.npz) / 8-digit (.sto) round trips through reflexdsl.traj
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
-from envs_support import REPO, make_env, rollout, zero_action
+
 from reflexdsl.envs.model import COORDINATES, LEG_DOFS, MUSCLES
+from reflexdsl.envs.observation import OBS_BLOCKS
 from reflexdsl.envs.recorder import Recorder
 from reflexdsl.envs.walker import Push
-
 from reflexdsl.trajectory import Trajectory
 
-DOC = REPO / "docs" / "TRAJECTORY.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "TRAJECTORY.md"
 
 
 def documented_columns(residual_names: tuple[str, ...]) -> set[str]:
@@ -40,7 +41,7 @@ def documented_columns(residual_names: tuple[str, ...]) -> set[str]:
 
 
 @pytest.fixture(scope="module")
-def residual_run():
+def residual_run(make_env, rollout):
     """0.5 s in residual mode with a changing action, one control step per env step."""
     env = make_env("residual", duration_s=0.5, frame_skip=1, record=True)
     rng = np.random.default_rng(0)
@@ -51,7 +52,7 @@ def residual_run():
 
 
 @pytest.mark.parametrize("mode", ["reflex", "residual", "direct"])
-def test_columns_are_the_documented_ones(mode):
+def test_columns_are_the_documented_ones(mode, make_env, rollout):
     env = make_env(mode, duration_s=0.05, record=True)
     rollout(env, action=np.full(env.action_space.shape, 0.1))
     traj = env.trajectory()
@@ -71,16 +72,16 @@ def test_rows_match_the_live_simulation(residual_run):
         coords = np.array([traj[c][k] for c in COORDINATES])
         assert coords[1] > 0  # the trajectory keeps the forward position the observation hides
         coords[1] = 0.0
-        np.testing.assert_allclose(coords, obs[85:94], rtol=0, atol=1e-15)
-        np.testing.assert_allclose([traj[f"{c}_u"][k] for c in COORDINATES], obs[94:103], rtol=0, atol=1e-15)
-        np.testing.assert_allclose([traj[f"{m}.activation"][k] for m in MUSCLES], obs[103:121], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(coords, obs[OBS_BLOCKS["dof_position"]], rtol=0, atol=1e-15)
+        np.testing.assert_allclose([traj[f"{c}_u"][k] for c in COORDINATES], obs[OBS_BLOCKS["dof_velocity"]], rtol=0, atol=1e-15)
+        np.testing.assert_allclose([traj[f"{m}.activation"][k] for m in MUSCLES], obs[OBS_BLOCKS["activation"]], rtol=0, atol=1e-15)
         assert traj["com_vel_x"][k] == pytest.approx(infos[k]["speed"], abs=1e-15)
         assert traj["com_pos_y"][k] == pytest.approx(infos[k]["com_height"], abs=1e-15)
         # info["phase"] is the walker's phase after the step: the one decided at the start of that step
         assert (traj["phase_r"][k - 1], traj["phase_l"][k - 1]) == infos[k]["phase"]
     # excitations of row k are those sent in step k, which the next observation reports
     for k in (0, 50, 99):
-        np.testing.assert_array_equal([traj[f"{m}.excitation"][k] for m in MUSCLES], observations[k + 1][54:72])
+        np.testing.assert_array_equal([traj[f"{m}.excitation"][k] for m in MUSCLES], observations[k + 1][OBS_BLOCKS["excitation"]])
     # the residual columns hold the clipped action of each step
     np.testing.assert_array_equal(np.stack([traj[f"residual.a{i}"] for i in range(1, 5)], axis=1),
                                   np.clip(actions, -1, 1))
@@ -116,7 +117,7 @@ def test_phases_are_gait_phase_codes(residual_run):
     assert traj["phase_l"][0] in (3.0, 4.0)  # the initial state swings the left leg
 
 
-def test_push_force_column_follows_the_pulse():
+def test_push_force_column_follows_the_pulse(make_env, rollout):
     env = make_env(duration_s=0.4, record=True, pushes=[Push(80.0, start_s=0.2, duration_s=0.1)])
     rollout(env)
     traj = env.trajectory()
@@ -124,7 +125,7 @@ def test_push_force_column_follows_the_pulse():
     assert (traj["push_force"][on] == 80.0).all() and (traj["push_force"][~on] == 0.0).all() and on.sum() == 20
 
 
-def test_limit_torque_sign_is_the_coordinates():
+def test_limit_torque_sign_is_the_coordinates(make_env):
     env = make_env(duration_s=0.05, record=True)
     env.reset(seed=0)
     w = env.unwrapped.walker
@@ -140,7 +141,7 @@ def test_limit_torque_sign_is_the_coordinates():
     assert row["limit_torque.ankle_angle_r"][-1] == 0.0
 
 
-def test_reset_clears_the_recording():
+def test_reset_clears_the_recording(make_env, rollout, zero_action):
     env = make_env(duration_s=0.1, record=True)
     rollout(env)
     assert len(env.trajectory()) == 20
@@ -150,7 +151,7 @@ def test_reset_clears_the_recording():
     assert len(env.trajectory()) == 5
 
 
-def test_trajectory_needs_record_true():
+def test_trajectory_needs_record_true(make_env):
     env = make_env()
     env.reset(seed=0)
     with pytest.raises(RuntimeError, match="record=True"):

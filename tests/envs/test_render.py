@@ -13,7 +13,6 @@ import textwrap
 
 import numpy as np
 import pytest
-from envs_support import PARAMS, TOPOLOGY
 
 RENDER_SCRIPT = textwrap.dedent("""
     import sys
@@ -50,9 +49,9 @@ def _child_env() -> dict[str, str]:
 
 
 @pytest.fixture(scope="module")
-def frames(tmp_path_factory):
+def frames(tmp_path_factory, topology_path, params_path):
     out = tmp_path_factory.mktemp("render") / "frames.npz"
-    result = subprocess.run([sys.executable, "-c", RENDER_SCRIPT, str(TOPOLOGY), str(PARAMS), str(out)],
+    result = subprocess.run([sys.executable, "-c", RENDER_SCRIPT, str(topology_path), str(params_path), str(out)],
                             env=_child_env(), cwd=out.parent, capture_output=True, text=True, timeout=120)
     if result.returncode == 3:
         pytest.skip(f"EGL offscreen rendering is unavailable on this machine: {result.stdout.strip()}")
@@ -87,10 +86,10 @@ def test_push_arrow_is_drawn_during_a_push(frames):
     assert rows.mean() < 240 * 0.6  # above the legs: at the torso, not on the floor
 
 
-def test_walk_writes_an_mp4(tmp_path):
+def test_walk_writes_an_mp4(tmp_path, topology_path, params_path):
     video = tmp_path / "walk.mp4"
     result = subprocess.run(
-        [sys.executable, "-m", "reflexdsl", "walk", str(TOPOLOGY), "--params", str(PARAMS), "--duration", "0.25",
+        [sys.executable, "-m", "reflexdsl", "walk", str(topology_path), "--params", str(params_path), "--duration", "0.25",
          "--video", str(video), "--push", "100", "--push-start", "0.1"],  # software GL: ~0.2 s a frame
         env=_child_env(), cwd=tmp_path, capture_output=True, text=True, timeout=120)
     if "cannot render" in result.stderr:

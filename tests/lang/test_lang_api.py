@@ -2,16 +2,10 @@
 
 import numpy as np
 import pytest
-from lang_support import TOPOLOGIES
 
 import reflexdsl
 
 PER_LEG = ("hamstrings", "bifemsh", "glut_max", "iliopsoas", "rect_fem", "vasti", "gastroc", "soleus", "tib_ant")
-
-
-@pytest.fixture(scope="module")
-def rs2():
-    return reflexdsl.load(TOPOLOGIES / "h0918_rs2.reflex")
 
 
 def zeros(n_envs=1):
@@ -26,7 +20,7 @@ def test_names_and_orders(rs2):
     assert k.dofs == ("hip_flexion_r", "knee_angle_r", "ankle_angle_r", "hip_flexion_l", "knee_angle_l",
                       "ankle_angle_l")
     assert (k.n_envs, k.dt) == (1, 0.005)
-    assert rs2.name == "h0918_rs2" and len(rs2.structure_hash) == 64
+    assert rs2.name == "h0918_rs2" and len(reflexdsl.structure_hash(rs2)) == 64
     assert k.residual_names == ("a1", "a2", "a3", "a4")
     assert k.residual_params == ("sw.hamstrings.KL", "st.iliopsoas.L0", "all.soleus.KF", "st.vasti.KF")
     np.testing.assert_array_equal(k.residual_nominal, [0.2, 0.9, 1.0, 0.8])

@@ -1,6 +1,8 @@
-"""Every diagnostic code: a minimal file that triggers it, with the expected position and message,
-plus the valid counterpart.  `test_every_code_is_exercised` keeps this table complete."""
+"""Every diagnostic code: a minimal input that triggers it, with the expected position and message, next to
+its valid counterpart (BASE, GOOD_PARAMS, GOOD_SCONE).  `test_every_code_is_exercised_and_documented` keeps
+the tables complete: a code is in a table here, has its own test here, or is in UNTESTED with a reason."""
 
+import json
 import re
 from pathlib import Path
 
@@ -8,9 +10,12 @@ import pytest
 
 import reflexdsl
 from reflexdsl.lang.api import analyse
+from reflexdsl.lang.backend.lower import lower
+from reflexdsl.lang.checks.registry import RULES, SLOTS
+from reflexdsl.lang.checks.slots import slots_of
 from reflexdsl.lang.diagnostics import CODES
-from reflexdsl.lang.lower import lower
-from reflexdsl.lang.transforms import resolve
+from reflexdsl.lang.passes.pipeline import resolve
+from reflexdsl.lang.tools.scone import import_scone
 
 BASE = """topology t
 muscles soleus tib_ant
@@ -151,11 +156,101 @@ def test_e100_non_utf8_file(tmp_path):
     assert err.value.diagnostics[0].code == "E100" and "not UTF-8" in err.value.diagnostics[0].message
 
 
+# parameter files (read against BASE): (code, how the valid file is spoiled, message fragment)
+PARAM_CASES = [
+    ("E701", lambda d: "{not json", "not valid JSON"),
+    ("E702", lambda d: {**d, "format": "other/2"}, "not a reflexdsl parameter file"),
+    ("E703", lambda d: {**d, "topology": "u"}, "is for topology"),
+    ("E704", lambda d: {**d, "params": {**d["params"], "all.solues.KF": 1.0}}, "unknown names: all.solues.KF"),
+    ("E705", lambda d: {**d, "params": {**d["params"], "all.soleus.KF": 3.0}}, "outside its bounds"),
+]
+
+
+def _good_params(tmp_path) -> tuple[dict, object]:
+    topo = reflexdsl.loads(BASE, "base.reflex")
+    path = reflexdsl.write_params(tmp_path / "good.json", reflexdsl.compile(topo))
+    return json.loads(path.read_text()), topo
+
+
+def test_good_params_read(tmp_path):
+    doc, topo = _good_params(tmp_path)
+    assert reflexdsl.read_params(tmp_path / "good.json", topo).values == doc["params"]
+
+
+@pytest.mark.parametrize("code, spoil, fragment", PARAM_CASES, ids=[c[0] for c in PARAM_CASES])
+def test_param_file_code(tmp_path, code, spoil, fragment):
+    doc, topo = _good_params(tmp_path)
+    bad = spoil(doc)
+    path = tmp_path / "bad.json"
+    path.write_text(bad if isinstance(bad, str) else json.dumps(bad))
+    with pytest.raises(reflexdsl.ReflexError) as err:
+        reflexdsl.read_params(path, topo)
+    d = err.value.diagnostics[0]
+    assert d.code == code and fragment in d.message and d.file == str(path)
+
+
+# SCONE import: (code, the controller's states and body, message fragment)
+SCONE_HEAD = "GaitStateController { symmetric = 1 ConditionalControllers { ConditionalController { states = "
+GOOD_SCONE = '"Swing" ReflexController { MuscleReflex { target = soleus delay = 0.02 KF = 1 } } } } }'
+SCONE_CASES = [
+    ("E801", GOOD_SCONE.replace('"Swing"', '"Swing Stance"'), "unknown state `Stance`"),
+    ("E802", GOOD_SCONE.replace("MuscleReflex { target = soleus delay = 0.02 KF = 1 }",
+                                "BodyOrientationReflex { target = soleus }"), "is not translated"),
+]
+
+
+def test_good_scone_imports():
+    topo = reflexdsl.loads(import_scone(SCONE_HEAD + GOOD_SCONE, "good.scone"))
+    assert topo.muscle_names == ["soleus"]
+
+
+@pytest.mark.parametrize("code, body, fragment", SCONE_CASES, ids=[c[0] for c in SCONE_CASES])
+def test_scone_code(code, body, fragment):
+    with pytest.raises(reflexdsl.ReflexError) as err:
+        import_scone(SCONE_HEAD + body, "bad.scone")
+    assert any(d.code == code and fragment in d.message for d in err.value.diagnostics), err.value.render()
+
+
+# codes with no test, and why (empty today: keep it that way, or say why here)
+UNTESTED: dict[str, str] = {}
+# codes with their own test above rather than a row in a table
+OWN_TESTS = {"W601": test_w601_delay_not_multiple_of_dt, "E100": test_e100_non_utf8_file}
+
+
 def test_every_code_is_exercised_and_documented():
-    tested = {c[0] for c in CASES} | {"W601", "E100"}
-    # parameter-file and SCONE codes are exercised in test_lang_params.py and test_lang_scone.py
-    tested |= {c for c in CODES if c.startswith(("E7", "E8"))}
-    assert set(CODES) - tested == set()
+    tested = {c[0] for c in CASES} | {c[0] for c in PARAM_CASES} | {c[0] for c in SCONE_CASES} | set(OWN_TESTS)
+    assert set(CODES) - tested - set(UNTESTED) == set(), "codes without a test"
+    assert tested & set(UNTESTED) == set(), "tested codes still listed as untested"
     docs = Path(__file__).resolve().parents[2] / "docs" / "LANGUAGE.md"
     documented = set(re.findall(r"\b([EW]\d{3})\b", docs.read_text()))
     assert set(CODES) - documented == set(), "codes missing from docs/LANGUAGE.md"
+
+
+# codes reported outside the check rules, and where
+NOT_FROM_RULES = {"E100": "api.read_source, frontend.syntax", "E101": "frontend.syntax", "E102": "frontend.syntax",
+                  "E103": "frontend.syntax", "E105": "frontend.syntax", "E106": "frontend.syntax",
+                  "E107": "frontend.syntax, frontend.build", "E211": "frontend.build", "W601": "backend.lower",
+                  **{c: "tools.paramfile" for c in CODES if c.startswith("E7")},
+                  **{c: "tools.scone" for c in CODES if c.startswith("E8")}}
+
+
+def test_registry_has_one_rule_per_check_code():
+    codes = [r.code for r in RULES]
+    assert len(codes) == len(set(codes)), "a code with two rules"
+    assert set(codes) == set(CODES) - set(NOT_FROM_RULES)
+
+
+@pytest.mark.parametrize("text", [c[1] for c in CASES] + [BASE], ids=[f"{c[0]}-{i}" for i, c in enumerate(CASES)] + ["BASE"])
+def test_each_rule_reports_only_its_code(text):
+    topo, diagnostics = analyse(text, "case.reflex")
+    if topo is None:
+        return  # a syntax error: no rule ran
+    for rule in RULES:
+        if rule.stage == SLOTS:
+            if any(d.is_error for d in diagnostics):
+                continue
+            subject = slots_of(resolve(topo))
+            found = [] if subject is None else list(rule.check(subject))
+        else:
+            found = list(rule.check(topo))
+        assert {d.code for d in found} <= {rule.code}, rule.check.__name__

@@ -5,12 +5,11 @@ from collections import Counter
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from lang_support import SHIPPED, TOPOLOGIES, shipped_text
 
 from reflexdsl.cli import main
-from reflexdsl.lang.build import build
-from reflexdsl.lang.fmt import format_text, num
-from reflexdsl.lang.syntax import parse
+from reflexdsl.lang.frontend.build import build
+from reflexdsl.lang.frontend.syntax import parse
+from reflexdsl.lang.tools.fmt import format_text, num
 
 
 def model(text: str):
@@ -33,9 +32,8 @@ def check_guarantees(text: str) -> str:
     return out
 
 
-@pytest.mark.parametrize("name", SHIPPED)
-def test_shipped_files_are_formatted(name):
-    text = shipped_text(name)
+def test_shipped_files_are_formatted(shipped, shipped_text):
+    text = shipped_text(shipped)
     assert check_guarantees(text) == text
 
 
@@ -58,7 +56,7 @@ def test_layout_is_normalised():
 
 
 @pytest.mark.parametrize("x", [0.0, 1.0, -0.105, 1e-7, 123456789.123, 0.1 + 0.2, -2.5e300])
-def test_numbers_round_trip(x):
+def test_numbers_round_trip(x, topologies):
     assert float(num(x)) == x
 
 
@@ -138,7 +136,7 @@ def test_generated_topologies_round_trip(text):
 
 # ---- the command ---------------------------------------------------------------------------------------
 
-def test_cli_check_write_diff(tmp_path, capsys):
+def test_cli_check_write_diff(tmp_path, capsys, topologies, shipped_text):
     path = tmp_path / "t.reflex"
     path.write_text("topology t muscles soleus legs r l group all = Swing during all { soleus force(gain 1) delay 5 ms }\n")
     assert main(["fmt", "--check", str(path)]) == 1
@@ -149,7 +147,7 @@ def test_cli_check_write_diff(tmp_path, capsys):
     assert capsys.readouterr().out == f"formatted {path}\n"
     assert main(["fmt", "--check", str(path)]) == 0
     assert path.read_text().startswith("topology t\nmuscles soleus\n")
-    assert main(["fmt", str(TOPOLOGIES / "h0918_rs2.reflex")]) == 0
+    assert main(["fmt", str(topologies / "h0918_rs2.reflex")]) == 0
     assert capsys.readouterr().out == shipped_text("h0918_rs2")
 
 

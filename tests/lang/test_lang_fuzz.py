@@ -4,16 +4,13 @@ either load (and then compile, step and format) or raise ReflexError with diagno
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from lang_support import TOPOLOGIES, shipped_text
 
 import reflexdsl
 from reflexdsl.cli import main
-from reflexdsl.lang.fmt import format_text
-from reflexdsl.lang.interpreter import ReferenceInterpreter
-from reflexdsl.lang.scone import import_scone
+from reflexdsl.lang.backend.interpreter import ReferenceInterpreter
+from reflexdsl.lang.tools.fmt import format_text
+from reflexdsl.lang.tools.scone import import_scone
 
-SOURCES = [shipped_text("h0918_rs2"), shipped_text("h0918_gh2010")]
-FIXTURES = [(TOPOLOGIES.parent / "tests/lang/fixtures" / n).read_text() for n in ("rs2.scone", "gh2010m18.scone")]
 ALPHABET = "abcdefghijklmnopqrstuvwxyz_$0123456789.-+eE~<>[](){}=,# \n\t\"/*"
 TOKENS = ["<-", "in", "[", "]", "(", ")", "{", "}", ",", "~", "delay", "ms", "gain", "rest", "pd", "kp", "const",
           "window", "during", "group", "residual", "$x", "1e999", "-", "0", "\n", "#", "trunk", "soleus", "S11111"]
@@ -65,18 +62,19 @@ def test_random_text(text):
 
 
 @FUZZ
-@given(st.sampled_from(SOURCES), st.floats(0, 1))
-def test_truncations(source, fraction):
+@given(data=st.data(), fraction=st.floats(0, 1))
+def test_truncations(shipped_sources, data, fraction):
+    source = data.draw(st.sampled_from(sorted(shipped_sources.values())))
     exercise(source[: int(len(source) * fraction)])
 
 
 @FUZZ
-@given(st.sampled_from(SOURCES), st.lists(st.tuples(st.floats(0, 1), st.sampled_from(["insert", "delete", "replace",
+@given(data=st.data(), edits=st.lists(st.tuples(st.floats(0, 1), st.sampled_from(["insert", "delete", "replace",
                                                                                          "token"]),
                                                     st.sampled_from(ALPHABET), st.sampled_from(TOKENS)),
                                           min_size=1, max_size=4))
-def test_mutations(source, edits):
-    text = source
+def test_mutations(shipped_sources, data, edits):
+    text = data.draw(st.sampled_from(sorted(shipped_sources.values())))
     for where, kind, char, token in edits:
         i = int(where * len(text))
         if kind == "insert":
@@ -91,8 +89,9 @@ def test_mutations(source, edits):
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.sampled_from(FIXTURES), st.floats(0, 1), st.sampled_from(ALPHABET + "\x00"))
-def test_scone_mutations(source, where, char):
+@given(data=st.data(), where=st.floats(0, 1), char=st.sampled_from(ALPHABET + "\x00"))
+def test_scone_mutations(scone_sources, data, where, char):
+    source = data.draw(st.sampled_from(sorted(scone_sources.values())))
     i = int(where * len(source))
     for text in (source[:i], source[:i] + char + source[i + 1:]):
         try:
@@ -106,8 +105,8 @@ def test_scone_mutations(source, where, char):
             assert exc.diagnostics
 
 
-def test_cli_check_never_tracebacks(tmp_path, capsys):
-    for i, text in enumerate(["\x00\x01", "topology", "during {", SOURCES[0][:200], "@@@"]):
+def test_cli_check_never_tracebacks(tmp_path, capsys, shipped_text):
+    for i, text in enumerate(["\x00\x01", "topology", "during {", shipped_text("h0918_rs2")[:200], "@@@"]):
         path = tmp_path / f"bad{i}.reflex"
         path.write_text(text)
         assert main(["check", str(path)]) == 1

@@ -1,15 +1,14 @@
 """The networkx view of a topology."""
 
 import pytest
-from lang_support import TOPOLOGIES
 
 import reflexdsl
-from reflexdsl.lang.render import to_dot
+from reflexdsl.lang.tools.render import to_dot
 
 
 @pytest.fixture(scope="module")
-def g():
-    return reflexdsl.topology_graph(reflexdsl.load(TOPOLOGIES / "h0918_rs2.reflex"))
+def g(rs2):
+    return reflexdsl.topology_graph(rs2)
 
 
 def test_nodes(g):
@@ -31,15 +30,15 @@ def test_edges_carry_group_term_gain_and_slots(g):
     assert g.number_of_edges() == 2 * 32  # 32 terms per leg
 
 
-def test_residual_override_and_windows():
-    topo = reflexdsl.load(TOPOLOGIES / "h0918_gh2010.reflex")
+def test_residual_override_and_windows(gh2010):
+    topo = gh2010
     g = reflexdsl.topology_graph(topo, residual=["S00011.vasti.KF", "st.vasti.pos_max"])
     assert g.get_edge_data("vasti_r", "vasti_r")["st:force"]["slots"] == ["a1"]
     assert g.get_edge_data("vasti_r", "vasti_r")["st:force"]["window"] == "knee_angle_r"
     (w,) = g.nodes["vasti_l"]["windows"]
     assert w["max"] == (-0.175, "st.vasti.pos_max") and w["min"] is None
     assert {c["group"] for c in g.nodes["iliopsoas_r"]["constants"]} == {"st", "lo"}
-    from reflexdsl.lang.render import _prepare
+    from reflexdsl.lang.tools.render import _prepare
 
     dot = to_dot(*_prepare(topo, ["S00011.vasti.KF"], None))
     assert '"vasti_r"' in dot and "a1" in dot

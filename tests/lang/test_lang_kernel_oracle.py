@@ -5,10 +5,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from lang_support import SHIPPED, shipped_text
 
 import reflexdsl
-from reflexdsl.lang.interpreter import ReferenceInterpreter
+from reflexdsl.lang.backend.interpreter import ReferenceInterpreter
 
 # residual overrides that also put slots on thresholds, windows, constants and PD terms
 OVERRIDES = {
@@ -23,19 +22,22 @@ OVERRIDES = {
 }
 
 
-def _topologies():
-    out = []
-    for name in SHIPPED:
-        text = shipped_text(name)
-        out.append((name, text))
-        per_leg = text.replace("legs r l symmetric", "legs r l")
-        if "residual" in per_leg:  # the file's slots name shared parameters; per leg they are overridden
-            per_leg = per_leg[:per_leg.index("residual scale")]
-        out.append((name + "_per_leg", per_leg))
+def per_leg_variant(text: str) -> str:
+    """The same topology with one parameter per leg (the file's slots name shared parameters, so they go)."""
+    per_leg = text.replace("legs r l symmetric", "legs r l")
+    if "residual" in per_leg:
+        per_leg = per_leg[:per_leg.index("residual scale")]
+    return per_leg
+
+
+@pytest.fixture(scope="module")
+def oracle_topologies(shipped_sources):
+    """Every shipped topology and its per-leg variant, loaded once."""
+    out = {}
+    for name, text in shipped_sources.items():
+        out[name] = reflexdsl.loads(text, name)
+        out[name + "_per_leg"] = reflexdsl.loads(per_leg_variant(text), name + "_per_leg")
     return out
-
-
-TOPOS = {name: reflexdsl.loads(text, name) for name, text in _topologies()}
 
 
 def _sensors(rng, n_envs):
@@ -50,13 +52,15 @@ def _sensors(rng, n_envs):
     }
 
 
-@pytest.mark.parametrize("name", sorted(TOPOS))
+@pytest.mark.parametrize("variant", ["", "_per_leg"])
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2**32 - 1), n_envs=st.sampled_from([1, 2, 5]), override=st.booleans(),
        n_steps=st.integers(1, 16), use_residual=st.sampled_from(["none", "always", "sometimes"]),
        dt=st.sampled_from([0.005, 0.0025, 0.01]))
-def test_kernel_matches_interpreter(name, seed, n_envs, override, n_steps, use_residual, dt):
-    topo = TOPOS[name]
+def test_kernel_matches_interpreter(oracle_topologies, shipped, variant, seed, n_envs, override, n_steps,
+                                    use_residual, dt):
+    name = shipped + variant
+    topo = oracle_topologies[name]
     slots = OVERRIDES[name] if override else None
     rng = np.random.default_rng(seed)
     kernel = reflexdsl.compile(topo, dt=dt, n_envs=n_envs, residual=slots)

@@ -4,15 +4,9 @@ import json
 
 import numpy as np
 import pytest
-from lang_support import TOPOLOGIES, shipped_text
 
 import reflexdsl
 from reflexdsl.cli import main
-
-
-@pytest.fixture()
-def rs2():
-    return reflexdsl.load(TOPOLOGIES / "h0918_rs2.reflex")
 
 
 def test_round_trip_kernel_and_topology(tmp_path, rs2):
@@ -23,7 +17,7 @@ def test_round_trip_kernel_and_topology(tmp_path, rs2):
     path = reflexdsl.write_params(tmp_path / "p.json", kernel, extra={"speed": 1.2, "generations": 40})
     doc = json.loads(path.read_text())
     assert doc["format"] == "reflexdsl.params/1" and doc["topology"] == "h0918_rs2"
-    assert doc["topology_hash"] == rs2.structure_hash and list(doc["params"]) == list(kernel.param_names)
+    assert doc["topology_hash"] == reflexdsl.structure_hash(rs2) and list(doc["params"]) == list(kernel.param_names)
     pf = reflexdsl.read_params(path, rs2)
     assert pf.extra == {"speed": 1.2, "generations": 40} and pf.values["all.soleus.KF"] == 0.8759
     fresh = reflexdsl.compile(rs2, n_envs=3)
@@ -36,18 +30,18 @@ def test_round_trip_kernel_and_topology(tmp_path, rs2):
     assert reflexdsl.read_params(tmp_path / "q.json", rs2).values["all.soleus.KF"] == 0.5
 
 
-def test_tuning_a_literal_keeps_the_hash_structure_changes_it(rs2):
+def test_tuning_a_literal_keeps_the_hash_structure_changes_it(rs2, shipped_text):
     text = shipped_text("h0918_rs2")
     tuned = reflexdsl.loads(text.replace("gain 0.63 in [0, 10]", "gain 0.7 in [0, 10]"))
-    assert tuned.structure_hash == rs2.structure_hash
+    assert reflexdsl.structure_hash(tuned) == reflexdsl.structure_hash(rs2)
     formatted = reflexdsl.loads(text.replace("  soleus ", "  soleus  ", 1))
-    assert formatted.structure_hash == rs2.structure_hash
+    assert reflexdsl.structure_hash(formatted) == reflexdsl.structure_hash(rs2)
     for old, new in [("gain 0.63 in [0, 10]", "gain 0.63 in [0, 9]"), ("let $ankle = 35 ms", "let $ankle = 40 ms"),
                      ("ref -0.105)", "ref -0.1)"), ("clip length velocity", "clip velocity"),
                      ("legs r l symmetric", "legs r l")]:
         changed = reflexdsl.loads(text.replace(old, new, 1).split("# The paper's Table 1")[0]
                                   if "symmetric" in old else text.replace(old, new, 1))
-        assert changed.structure_hash != rs2.structure_hash, old
+        assert reflexdsl.structure_hash(changed) != reflexdsl.structure_hash(rs2), old
 
 
 def _write(tmp_path, doc) -> str:
@@ -58,7 +52,7 @@ def _write(tmp_path, doc) -> str:
 
 def _good(rs2):
     kernel = reflexdsl.compile(rs2)
-    return {"format": "reflexdsl.params/1", "topology": "h0918_rs2", "topology_hash": rs2.structure_hash,
+    return {"format": "reflexdsl.params/1", "topology": "h0918_rs2", "topology_hash": reflexdsl.structure_hash(rs2),
             "params": dict(zip(kernel.param_names, kernel.params.tolist(), strict=True)), "extra": {}}
 
 
@@ -88,8 +82,8 @@ def test_missing_file(tmp_path, rs2):
         reflexdsl.read_params(tmp_path / "none.json", rs2)
 
 
-def test_params_command(tmp_path, rs2, capsys):
-    assert main(["params", str(TOPOLOGIES / "h0918_rs2.reflex")]) == 0
+def test_params_command(tmp_path, rs2, capsys, topologies):
+    assert main(["params", str(topologies / "h0918_rs2.reflex")]) == 0
     out = capsys.readouterr().out
     row = next(line for line in out.splitlines() if "all.soleus.KF" in line)
     assert row.startswith("a3") and "S11111.soleus.KF" in row and "all.soleus.force.gain" in row and "[-10, 10]" in row
@@ -97,15 +91,15 @@ def test_params_command(tmp_path, rs2, capsys):
     good = _good(rs2)
     good["params"]["all.soleus.KF"] = 0.8759
     path = _write(tmp_path, good)
-    assert main(["params", str(TOPOLOGIES / "h0918_rs2.reflex"), "--params", path, "--json",
+    assert main(["params", str(topologies / "h0918_rs2.reflex"), "--params", path, "--json",
                  "--residual", "S00011.vasti.KF"]) == 0
     doc = json.loads(capsys.readouterr().out)
     rows = {r["name"]: r for r in doc["parameters"]}
     assert rows["all.soleus.KF"]["value"] == 0.8759 and rows["all.soleus.KF"]["slot"] is None
     assert rows["st.vasti.KF"]["slot"] == "a1"
     # bad inputs a user will type
-    assert main(["params", str(TOPOLOGIES / "h0918_gh2010.reflex"), "--params", path]) == 1
+    assert main(["params", str(topologies / "h0918_gh2010.reflex"), "--params", path]) == 1
     assert "E703" in capsys.readouterr().err
-    assert main(["params", str(TOPOLOGIES / "h0918_rs2.reflex"), "--residual", "sw.soleus.KF"]) == 1
+    assert main(["params", str(topologies / "h0918_rs2.reflex"), "--residual", "sw.soleus.KF"]) == 1
     assert "did you mean" in capsys.readouterr().err
-    assert main(["params", str(TOPOLOGIES / "h0918_rs2.reflex"), "--residual", ","]) == 2
+    assert main(["params", str(topologies / "h0918_rs2.reflex"), "--residual", ","]) == 2

@@ -5,11 +5,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from lang_support import TOPOLOGIES
 
 import reflexdsl
 from reflexdsl.cli import main
-from reflexdsl.lang.scone import import_scone
+from reflexdsl.lang.tools.scone import import_scone
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
@@ -26,10 +25,10 @@ def random_sensors(rng, n):
             "dof_vel": rng.normal(0, 2, (n, 6))}
 
 
-def test_gh2010_fixture_equals_shipped_topology():
+def test_gh2010_fixture_equals_shipped_topology(gh2010):
     ours = imported("gh2010m18.scone", "h0918_gh2010")
-    shipped = reflexdsl.load(TOPOLOGIES / "h0918_gh2010.reflex")
-    assert ours.structure_hash == shipped.structure_hash
+    shipped = gh2010
+    assert reflexdsl.structure_hash(ours) == reflexdsl.structure_hash(shipped)
     a, b = reflexdsl.compile(ours, n_envs=4), reflexdsl.compile(shipped, n_envs=4)
     assert a.param_names == b.param_names
     np.testing.assert_array_equal(a.params, b.params)
@@ -40,10 +39,10 @@ def test_gh2010_fixture_equals_shipped_topology():
         np.testing.assert_array_equal(a.step(s, ph), b.step(s, ph))
 
 
-def test_rs2_fixture_matches_shipped_parameters():
+def test_rs2_fixture_matches_shipped_parameters(rs2):
     """Same parameters, values, bounds and std; only the clipping differs (SCONE's default vs the paper's)."""
     ours = reflexdsl.compile(imported("rs2.scone", "h0918_rs2"))
-    shipped = reflexdsl.compile(reflexdsl.load(TOPOLOGIES / "h0918_rs2.reflex"))
+    shipped = reflexdsl.compile(rs2)
     assert ours.param_names == shipped.param_names
     for attr in ("params", "param_lower", "param_upper", "param_std"):
         np.testing.assert_array_equal(getattr(ours, attr), getattr(shipped, attr))
@@ -95,7 +94,7 @@ def test_clipping_flags_and_comments():
     assert topo.name == "clip_test" and topo.group("sw_la").phases == ["Swing", "Landing"]
 
 
-def test_cli(tmp_path, capsys):
+def test_cli(tmp_path, capsys, rs2):
     out = tmp_path / "gh.reflex"
     assert main(["import-scone", str(FIXTURES / "gh2010m18.scone"), "--out", str(out), "--name", "gh"]) == 0
     assert reflexdsl.load(out).name == "gh"

@@ -119,6 +119,7 @@ def test_an_init_file_of_another_topology_is_refused(tmp_path, capsys):
     assert "h0918_gh2010" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_ctrl_c_saves_and_resume_continues(tmp_path):
     out = tmp_path / "d.params.json"
     cmd = [sys.executable, "-m", "reflexdsl", "optimize", TOPOLOGY, "--speed", "1.2", "--out", str(out),

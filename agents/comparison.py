@@ -1,0 +1,97 @@
+"""A residual policy against the nominal reflex controller (a = 0): the same residual env, the same initial
+states, the same reward; and the choice of a checkpoint on validation starts.
+
+`reflexdsl evaluate` parses the options, builds the env and prints what these functions return.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+from .evaluation import run_episode, walk_outcome
+
+
+def comparison_setting(config: dict, *, params: str | None = None, speed: float | None = None,
+                       noise: tuple[float, float] | None = None, legs: str | None = None) -> dict:
+    """Where a policy is compared: its training settings (`policy.config`) unless given. Topology, parameter
+    file, target speed, start noise (position rad, velocity rad/s) and the leg in stance at the start ("right",
+    "left", or "random": drawn per episode from its seed)."""
+    trained = config.get("env_kwargs") or {}
+    if noise is None:
+        noise = (float(trained.get("position_noise", 0.0)), float(trained.get("velocity_noise", 0.0)))
+    return {"topology": config["topology"], "params": params or config["params"],
+            "speed": config["speed"] if speed is None else speed, "noise": tuple(noise),
+            "legs": legs or ("random" if trained.get("random_swap") else "right")}
+
+
+def score_episodes(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], seeds: Iterable[int],
+                   target: float) -> list[dict]:
+    """One episode per seed: time survived, fall, mean speed (distance / time), |speed - target|, return and
+    per-term reward sums."""
+    rows = []
+    for seed in seeds:
+        run = run_episode(env, act, seed)
+        outcome = walk_outcome(env, run)
+        speed = outcome["speed"]
+        rows.append({"survived_s": outcome["survived_s"], "fell": run["fell"], "speed": speed,
+                     "speed_error": abs(speed - target), "return": run["return"],
+                     "reward_terms": {key.removeprefix("reward/"): value for key, value in run["terms"].items()}})
+    return rows
+
+
+def summarize(rows: list[dict]) -> dict:
+    """Episodes, how many survived, and the means of survival time, speed error and return."""
+    n = len(rows)
+    return {"episodes": n, "survived": sum(not r["fell"] for r in rows),
+            "survived_s": sum(r["survived_s"] for r in rows) / n,
+            "speed_error": sum(r["speed_error"] for r in rows) / n,
+            "return": sum(r["return"] for r in rows) / n}
+
+
+def nominal_action(act_dim: int) -> Callable[[np.ndarray], np.ndarray]:
+    """a = 0 on every residual slot: the reflex controller as optimized."""
+    return lambda obs: np.zeros(act_dim)
+
+
+def compare_with_nominal(policy, env: gym.Env, seeds: Sequence[int], target: float,
+                         nominal: list[dict] | None = None) -> tuple[list[dict], dict]:
+    """Each seed's episode with the policy's deterministic action and with a = 0, on the same residual env:
+    (episodes [{"seed", "policy": {...}, "nominal": {...}}], summary {"policy": {...}, "nominal": {...}}).
+    `nominal` is a = 0's `score_episodes` on the same env and seeds, when already known."""
+    rows = {"policy": score_episodes(env, policy.act, seeds, target),
+            "nominal": nominal or score_episodes(env, nominal_action(policy.act_dim), seeds, target)}
+    episodes = [{"seed": seed, "policy": p, "nominal": n} for seed, p, n in zip(seeds, *rows.values(), strict=True)]
+    return episodes, {name: summarize(runs) for name, runs in rows.items()}
+
+
+def policy_wins(summary: dict) -> list[str]:
+    """Where the policy beats a = 0 on average: "return", "speed error", "survival" (in that order)."""
+    p, n = summary["policy"], summary["nominal"]
+    return [name for name, won in (("return", p["return"] > n["return"]),
+                                   ("speed error", p["speed_error"] < n["speed_error"]),
+                                   ("survival", p["survived"] > n["survived"])) if won]
+
+
+def qualifies(policy: dict, nominal: dict) -> bool:
+    """A checkpoint may be chosen when it survives every start and earns more reward than a = 0 (summaries)."""
+    return policy["survived"] == policy["episodes"] and policy["return"] > nominal["return"]
+
+
+def score_checkpoints(checkpoints: Iterable[tuple[int, object]], load: Callable[[object], object], env: gym.Env,
+                      seeds: Sequence[int], target: float, nominal: list[dict]) -> Iterator[dict]:
+    """Each (step, path) checkpoint's summary on the seeds against a = 0's episodes `nominal`, one row at a time
+    (a checkpoint takes seconds): {"step", "checkpoint", "qualifies", **summary}."""
+    reference = summarize(nominal)
+    for step, path in checkpoints:
+        _, summary = compare_with_nominal(load(path), env, seeds, target, nominal=nominal)
+        p = summary["policy"]
+        yield {"step": step, "checkpoint": str(path), "qualifies": qualifies(p, reference), **p}
+
+
+def choose_checkpoint(rows: Iterable[dict]) -> dict | None:
+    """Among the checkpoints that qualify, the smallest speed error (the earlier step on a tie); None if none."""
+    qualified = [r for r in rows if r["qualifies"]]
+    return min(qualified, key=lambda r: (r["speed_error"], r["step"])) if qualified else None

@@ -1,0 +1,153 @@
+"""Parameter files: tuned values for one topology, as JSON.
+
+    {"format": "reflexdsl.params/1", "topology": NAME, "topology_hash": HEX,
+     "params": {canonical_name: value, ...}, "extra": {...free-form...}}
+
+`topology_hash` is the structure hash (model/fingerprint.py): it changes with the structure, the parameter names, bounds
+and delays, not with nominal values, so tuning a literal in the .reflex file keeps its files valid.
+Reading validates everything and raises ReflexError (E701–E705), never returning a silent mismatch.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reflexdsl.fileio import write_json_atomic
+from reflexdsl.lang.backend.kernel import Kernel
+from reflexdsl.lang.diagnostics import ReflexError, did_you_mean, make
+from reflexdsl.lang.model.fingerprint import structure_hash
+from reflexdsl.lang.model.names import ParameterTable, parameter_table
+from reflexdsl.lang.model.topology import Topology
+from reflexdsl.lang.passes.pipeline import resolve
+
+FORMAT = "reflexdsl.params/1"
+
+
+@dataclass
+class ParamFile:
+    path: str
+    topology: str
+    topology_hash: str
+    values: dict[str, float]
+    extra: dict[str, Any] = field(default_factory=dict)
+    names: tuple[str, ...] = ()  # the topology's parameter order
+
+    def vector(self) -> np.ndarray:
+        return np.array([self.values[n] for n in self.names], dtype=float)
+
+    def apply(self, kernel) -> None:
+        """Set `kernel.params` from this file (the kernel must be compiled from the same topology)."""
+        if tuple(kernel.param_names) != self.names:
+            raise ReflexError([make("E703", self.path, None, "the kernel was compiled from another topology than "
+                                    "this parameter file", "compile the topology the file was written for")])
+        kernel.params = self.vector()
+
+
+def _table(topo: Topology) -> ParameterTable:
+    return parameter_table(resolve(topo))
+
+
+def write_params(path: str | os.PathLike, kernel_or_topo, values=None, extra: dict | None = None) -> Path:
+    """Write a parameter file atomically.  `kernel_or_topo` is a Kernel (values default to its params)
+    or a Topology (values default to its nominal values).  `values` may be a vector in parameter order or
+    a mapping {any accepted name: value} over all parameters."""
+    if isinstance(kernel_or_topo, Kernel):
+        table = kernel_or_topo.plan.table
+        topo_name = kernel_or_topo.plan.name
+        topo_hash = kernel_or_topo.plan.structure_hash
+        default = kernel_or_topo.params
+    elif isinstance(kernel_or_topo, Topology):
+        table = _table(kernel_or_topo)
+        topo_name = kernel_or_topo.name or ""
+        topo_hash = structure_hash(resolve(kernel_or_topo))
+        default = np.array([s.value for s in table.specs])
+    else:
+        raise TypeError("write_params needs a Kernel or a Topology")
+    names = table.names
+    if values is None:
+        vector = np.asarray(default, dtype=float)
+    elif isinstance(values, dict):
+        vector = np.array([s.value for s in table.specs], dtype=float)
+        given = set()
+        for name, v in values.items():
+            i = table.resolve(name)
+            vector[i] = float(v)
+            given.add(i)
+        missing = [names[i] for i in range(len(names)) if i not in given]
+        if missing:
+            raise KeyError(f"values lacks {len(missing)} parameters, e.g. {missing[0]}")
+    else:
+        vector = np.asarray(values, dtype=float).reshape(-1)
+        if vector.shape != (len(names),):
+            raise ValueError(f"values must have {len(names)} entries, not {vector.size}")
+    if not np.all(np.isfinite(vector)):
+        raise ValueError("parameter values must be finite")
+    doc = {"format": FORMAT, "topology": topo_name, "topology_hash": topo_hash,
+           "params": {n: float(v) for n, v in zip(names, vector, strict=True)}, "extra": dict(extra or {})}
+    return write_json_atomic(path, doc)
+
+
+def read_params(path: str | os.PathLike, topo: Topology) -> ParamFile:
+    """Read and validate a parameter file against `topo`."""
+    where = str(path)
+
+    def fail(code: str, message: str, hint: str | None = None) -> ReflexError:
+        return ReflexError([make(code, where, None, message, hint)])
+
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise fail("E701", "no such parameter file", "check the path") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise fail("E701", f"cannot read the parameter file: {exc}") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ReflexError([make("E701", where, None, f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}",
+                                "a parameter file is written by `reflexdsl optimize` or reflexdsl.write_params")]) from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        raise fail("E702", f"not a reflexdsl parameter file (format {found!r}, expected {FORMAT!r})")
+    params = doc.get("params")
+    if not isinstance(params, dict):
+        raise fail("E702", "the file has no `params` object")
+    extra = doc.get("extra", {})
+    if not isinstance(extra, dict):
+        raise fail("E702", "`extra` must be an object")
+    want_hash = structure_hash(resolve(topo))
+    if doc.get("topology") != topo.name:
+        raise fail("E703", f"the file is for topology {doc.get('topology')!r}, not {topo.name!r}",
+                   "pass the topology the file was optimized for")
+    if doc.get("topology_hash") != want_hash:
+        raise fail("E703", f"the file was written for another structure of {topo.name!r} (topology_hash "
+                   f"{str(doc.get('topology_hash'))[:12]}…, this file's topology has {want_hash[:12]}…)",
+                   "the pathways, parameter names, bounds or delays changed since; re-optimize, or restore "
+                   "the topology the parameters belong to")
+    table = _table(topo)
+    unknown = [n for n in params if n not in table.index]
+    missing = [n for n in table.names if n not in params]
+    if unknown or missing:
+        parts = []
+        if unknown:
+            hint = did_you_mean(unknown[0], table.names)
+            parts.append(f"unknown names: {', '.join(unknown[:5])}" + (f" ({hint})" if hint else ""))
+        if missing:
+            parts.append(f"missing names: {', '.join(missing[:5])}" + (" …" if len(missing) > 5 else ""))
+        raise fail("E704", "; ".join(parts), "parameter files use canonical names (`reflexdsl params TOPOLOGY`)")
+    values: dict[str, float] = {}
+    for spec in table.specs:
+        v = params[spec.name]
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise fail("E705", f"`{spec.name}` = {v!r} is not a finite number")
+        if not spec.lower <= v <= spec.upper:
+            raise fail("E705", f"`{spec.name}` = {v:g} lies outside its bounds [{spec.lower:g}, {spec.upper:g}]")
+        values[spec.name] = float(v)
+    return ParamFile(path=where, topology=str(doc["topology"]), topology_hash=want_hash, values=values,
+                     extra=extra, names=table.names)

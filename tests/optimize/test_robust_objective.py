@@ -1,0 +1,125 @@
+"""The optimizer's robustness options: slot-perturbed episodes and the slot-activity term."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import reflexdsl
+from reflexdsl.cli import main
+from reflexdsl.optimize.objective import (
+    EpisodeSettings,
+    Evaluator,
+    ObjectiveWeights,
+    SearchSpace,
+    SlotPerturbation,
+    perturbed_episodes,
+)
+
+TOPOLOGY = "topologies/h0918_rs2.reflex"
+PARAMS = "topologies/h0918_rs2.speed1.2.params.json"
+
+
+def _with_slots(text: str, slots: dict[str, str]) -> str:
+    """The RS2 text with its residual block replaced (the parameters, and so the search space, stay the same)."""
+    head = text[:text.index("residual scale")]
+    body = "\n".join(f"  {name} = {ref}" for name, ref in slots.items())
+    return f"{head}residual scale 0.5 {{\n{body}\n}}\n"
+
+
+def test_ou_perturbation_has_the_stated_spread_and_is_seeded():
+    p = SlotPerturbation("ou", amplitude=0.2, seed=7)
+    a = p.actions(40_000, 4, 0.005, 0.5)
+    assert a.shape == (40_000, 4)
+    assert np.std(a) == pytest.approx(0.2, rel=0.15)
+    lag = int(0.5 / 0.005)  # correlation after one time constant ≈ e^-1
+    r = np.mean([np.corrcoef(a[:-lag, k], a[lag:, k])[0, 1] for k in range(4)])
+    assert r == pytest.approx(math.exp(-1), abs=0.1)
+    assert np.array_equal(a, p.actions(40_000, 4, 0.005, 0.5))
+    offset = SlotPerturbation("offset", slot=2, amplitude=-0.2).actions(5, 4, 0.005, 0.5)
+    assert np.all(offset[:, 2] == -0.2) and not np.any(offset[:, [0, 1, 3]])
+
+
+def test_perturbed_episodes_are_per_generation_and_alternate():
+    s = EpisodeSettings(perturbed_states=4, slot_offset=0.2, slot_ou_std=0.2)
+    g0 = perturbed_episodes(s, {}, 0.0, 4, generation=0)
+    assert [p.kind for _, p in g0] == ["offset", "ou", "offset", "ou"]
+    assert all(abs(p.amplitude) == 0.2 for _, p in g0)
+    again = perturbed_episodes(s, {}, 0.0, 4, generation=0)
+    assert [(p.slot, p.amplitude, p.seed) for _, p in g0] == [(p.slot, p.amplitude, p.seed) for _, p in again]
+    g1 = perturbed_episodes(s, {}, 0.0, 4, generation=1)
+    assert [i.velocity_offsets for i, _ in g0] != [i.velocity_offsets for i, _ in g1]
+    assert perturbed_episodes(EpisodeSettings(perturbed_states=3), {}, 0.0, 4, 0) == []  # no amplitude, none
+    assert perturbed_episodes(s, {}, 0.0, 0, 0) == []  # a topology without slots
+
+
+@pytest.fixture(scope="module")
+def candidate():
+    text = Path(TOPOLOGY).read_text()
+    topo = reflexdsl.loads(text)
+    kernel = reflexdsl.compile(topo)
+    pf = reflexdsl.read_params(PARAMS, topo)
+    pf.apply(kernel)
+    space = SearchSpace.from_kernel(kernel, pf.extra["init_offsets"], pf.extra["pelvis_height_offset"])
+    return text, space
+
+
+def test_a_candidate_that_falls_under_slot_perturbations_scores_worse(candidate):
+    """Toy case: one parameter vector, two choices of slots.  On a harmless pathway (st.rect_fem.KL carries
+    0.1 % of its target's stimulation) ±50 % changes nothing; on st.iliopsoas.L0 it topples the walker."""
+    text, space = candidate
+    settings = EpisodeSettings(target_speed=1.2, duration_s=4.0, n_initial_states=1, perturbed_states=2,
+                               slot_offset=1.0, weights=ObjectiveWeights(grf=100, joint_limit=0.5))
+    harmless = Evaluator(_with_slots(text, {"a1": "st.rect_fem.KL"}), "harmless", settings, space.names)
+    fragile = Evaluator(_with_slots(text, {"a1": "st.iliopsoas.L0"}), "fragile", settings, space.names)
+    plain = Evaluator(text, "plain", EpisodeSettings(target_speed=1.2, duration_s=4.0, n_initial_states=1,
+                                                     weights=settings.weights), space.names)
+    a, b, c = harmless(space.x0, 0), fragile(space.x0, 0), plain(space.x0, 0)
+    assert a["episodes"] == b["episodes"] == 3 and c["episodes"] == 1
+    assert a["survived"] == 3 and b["survived_perturbed"] < 2
+    assert b["cost"] > a["cost"] + 10  # falling costs up to 100 × the lost share of the episode
+    assert a["survived_plain"] == b["survived_plain"] == c["survived"] == 1
+
+
+def test_slot_activity_term_penalizes_a_silent_slot(candidate):
+    text, space = candidate
+    settings = EpisodeSettings(target_speed=1.2, duration_s=3.0, n_initial_states=1,
+                               weights=ObjectiveWeights(slot_activity=10.0))
+    result = Evaluator(text, "rs2", settings, space.names)(space.x0)
+    # a1 (sw.hamstrings.KL, its L0 at 1.97) is silent: 10 × 0.2; the other three are active
+    assert result["terms"]["slot_activity"] == pytest.approx(2.0)
+    x = space.x0.copy()
+    x[space.names.index("sw.hamstrings.L0")] = 0.9
+    assert Evaluator(text, "rs2", settings, space.names)(x)["terms"]["slot_activity"] < 2.0
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--perturbed-states", "2"], "needs a perturbation"),
+    (["--slot-offset", "2"], "--slot-offset must be a number in [0, 1]"),
+    (["--slot-ou-std", "nan"], "--slot-ou-std must be a number in [0, 1]"),
+    (["--slot-ou-tau", "0"], "--slot-ou-tau must be a positive"),
+    (["--perturbed-states", "-1"], "--perturbed-states must be 0 or more"),
+])
+def test_bad_robustness_options(argv, message, tmp_path, capsys):
+    code = main(["optimize", TOPOLOGY, "--speed", "1.2", "--out", str(tmp_path / "x.params.json"), *argv])
+    assert code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "x.params.json").exists()
+
+
+def test_a_robust_run_records_its_settings(tmp_path):
+    out = tmp_path / "r.params.json"
+    code = main(["optimize", TOPOLOGY, "--speed", "1.2", "--init", PARAMS, "--out", str(out), "--generations", "1",
+                 "--popsize", "4", "--workers", "1", "--episode", "1.5", "--initial-states", "1",
+                 "--perturbed-states", "2", "--slot-offset", "0.2", "--slot-ou-std", "0.2",
+                 "--weights", '{"slot_activity": 10}', "--no-progress"])
+    assert code == 0
+    import json
+
+    doc = json.loads(out.read_text())
+    recorded = doc["extra"]["optimization"]["episode_settings"]
+    assert recorded["perturbed_states"] == 2 and recorded["slot_offset"] == 0.2 and recorded["slot_ou_std"] == 0.2
+    assert doc["extra"]["optimization"]["objective_weights"]["slot_activity"] == 10
+    log = (tmp_path / "r.log.csv").read_text().splitlines()
+    assert "perturbed_episodes" in log[0] and log[1].split(",")[log[0].split(",").index("perturbed_episodes")] == "8"
