@@ -44,6 +44,12 @@ def register(subparsers) -> None:
     p.add_argument("--slot-ou-std", type=float, default=0.0,
                    help="stationary std of an Ornstein-Uhlenbeck a(t) on every slot in a perturbed episode")
     p.add_argument("--slot-ou-tau", type=float, default=0.5, help="OU time constant, s (default 0.5)")
+    p.add_argument("--every-slot", action="store_true",
+                   help="perturbed episodes: one per slot and sign of --slot-offset, then --perturbed-states OU "
+                        "episodes (instead of random slots)")
+    p.add_argument("--fixed-perturbations", action="store_true",
+                   help="the same perturbed episodes every generation (a deterministic objective)")
+    p.add_argument("--perturbed-episode", type=float, help="length of the perturbed episodes, s (default --episode)")
     p.add_argument("--init", help="start from this parameter file instead of the topology's literals")
     p.add_argument("--weights", help="JSON object overriding objective weights, e.g. '{\"grf\": 20}'")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint beside --out")
@@ -76,6 +82,11 @@ def run(args) -> int:
         raise UserError("--slot-ou-tau must be a positive number of seconds")
     if args.perturbed_states < 0:
         raise UserError("--perturbed-states must be 0 or more")
+    if args.perturbed_episode is not None and not (math.isfinite(args.perturbed_episode)
+                                                    and 1.0 < args.perturbed_episode <= 600):
+        raise UserError("--perturbed-episode must be longer than 1 s (and at most 600 s)")
+    if args.every_slot and not args.slot_offset:
+        raise UserError("--every-slot needs --slot-offset", hint="e.g. --every-slot --slot-offset 0.2")
     if args.perturbed_states and not (args.slot_offset or args.slot_ou_std):
         raise UserError("--perturbed-states needs a perturbation", hint="add --slot-offset 0.2 and/or --slot-ou-std 0.2")
     weights = ObjectiveWeights()
@@ -96,6 +107,9 @@ def run(args) -> int:
     config.settings.slot_offset = args.slot_offset
     config.settings.slot_ou_std = args.slot_ou_std
     config.settings.slot_ou_tau_s = args.slot_ou_tau
+    config.settings.perturbation_design = "every-slot" if args.every_slot else "random"
+    config.settings.resample_perturbations = not args.fixed_perturbations
+    config.settings.perturbed_duration_s = args.perturbed_episode
     try:
         result = optimize(config, progress=not args.no_progress)
     except KeyboardInterrupt:

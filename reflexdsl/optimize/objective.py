@@ -54,10 +54,15 @@ class EpisodeSettings:
     # noisy start with the residual slots perturbed, drawn anew every generation (the same for every candidate
     # of a generation).  Constant offsets put ±slot_offset on one random slot; the Ornstein–Uhlenbeck a(t) has
     # stationary std slot_ou_std and time constant slot_ou_tau_s on every slot.  With both, episodes alternate.
+    # "every-slot" instead: one episode per slot and sign (±slot_offset), then `perturbed_states` OU episodes.
+    # Without resampling every generation sees generation 0's set (a deterministic objective).
     perturbed_states: int = 0
     slot_offset: float = 0.0
     slot_ou_std: float = 0.0
     slot_ou_tau_s: float = 0.5
+    perturbation_design: str = "random"  # "random" | "every-slot"
+    resample_perturbations: bool = True
+    perturbed_duration_s: float | None = None  # None: duration_s
 
     def as_dict(self) -> dict:
         out = asdict(self)
@@ -145,16 +150,29 @@ def perturbed_episodes(settings: EpisodeSettings, offsets: dict[str, float], pel
     kinds = [k for k, on in (("offset", settings.slot_offset > 0), ("ou", settings.slot_ou_std > 0)) if on]
     if not kinds or n_slots == 0:
         return []
+    if settings.perturbation_design not in ("random", "every-slot"):
+        raise ValueError(f"unknown perturbation design {settings.perturbation_design!r}")
+    generation = generation if settings.resample_perturbations else 0
+    every_slot = settings.perturbation_design == "every-slot"
+    n = settings.perturbed_states
+    if every_slot:
+        n = (2 * n_slots if settings.slot_offset > 0 else 0) + (n if settings.slot_ou_std > 0 else 0)
     out = []
-    for k in range(settings.perturbed_states):
+    for k in range(n):
         rng = np.random.default_rng([settings.noise_seed, generation, k])
         perturbed = dict(offsets)
         for c in INIT_OFFSET_COORDINATES:
             perturbed[c] = perturbed.get(c, 0.0) + float(rng.normal(0.0, settings.position_noise))
         velocity = dict(zip(COORDINATES, rng.normal(0.0, settings.velocity_noise, 9), strict=True))
         init = InitialState(perturbed, pelvis_height_offset, velocity_offsets=velocity)
-        kind = kinds[k % len(kinds)]
-        if kind == "offset":
+        if every_slot:
+            kind = "offset" if settings.slot_offset > 0 and k < 2 * n_slots else "ou"
+        else:
+            kind = kinds[k % len(kinds)]
+        if kind == "offset" and every_slot:
+            sign = 1.0 if k % 2 == 0 else -1.0
+            perturbation = SlotPerturbation("offset", k // 2, sign * settings.slot_offset)
+        elif kind == "offset":
             sign = 1.0 if rng.random() < 0.5 else -1.0
             perturbation = SlotPerturbation("offset", int(rng.integers(n_slots)), sign * settings.slot_offset)
         else:
@@ -170,7 +188,10 @@ def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPertu
     "inputs" with `keep_inputs`."""
     w = settings.weights
     walker.reset(init, settings.target_speed)
-    n_steps = int(round(settings.duration_s / walker.control_dt))
+    duration_s = settings.duration_s
+    if perturbation is not None and settings.perturbed_duration_s is not None:
+        duration_s = settings.perturbed_duration_s
+    n_steps = int(round(duration_s / walker.control_dt))
     kernel = walker.kernel
     n_slots = len(kernel.residual_names)
     actions = (perturbation.actions(n_steps, n_slots, walker.control_dt, settings.slot_ou_tau_s)
@@ -226,7 +247,7 @@ def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPertu
     target = settings.target_speed
     speed_var = math.sqrt(np.mean([(v - target) ** 2 for v in window_speeds])) if window_speeds else target
     terms = {
-        "fall": w.fall * (1.0 - t_end / settings.duration_s) if not survived else 0.0,
+        "fall": w.fall * (1.0 - t_end / duration_s) if not survived else 0.0,
         "speed": w.speed * abs(mean_speed - target),
         "speed_variation": w.speed_variation * speed_var,
         "effort": w.effort * (effort / n) / max(mean_speed, 0.3),

@@ -54,6 +54,17 @@ def test_perturbed_episodes_are_per_generation_and_alternate():
     assert perturbed_episodes(s, {}, 0.0, 0, 0) == []  # a topology without slots
 
 
+def test_every_slot_design_covers_each_slot_and_sign_and_can_be_fixed():
+    s = EpisodeSettings(perturbed_states=2, slot_offset=0.2, slot_ou_std=0.15, perturbation_design="every-slot",
+                        resample_perturbations=False)
+    g0 = perturbed_episodes(s, {}, 0.0, 4, generation=0)
+    offsets = [(p.slot, p.amplitude) for _, p in g0 if p.kind == "offset"]
+    assert sorted(offsets) == sorted((k, a) for k in range(4) for a in (0.2, -0.2))
+    assert [p.kind for _, p in g0][-2:] == ["ou", "ou"] and len(g0) == 10
+    g7 = perturbed_episodes(s, {}, 0.0, 4, generation=7)  # fixed: every generation sees generation 0's set
+    assert [(i.velocity_offsets, p.seed) for i, p in g0] == [(i.velocity_offsets, p.seed) for i, p in g7]
+
+
 @pytest.fixture(scope="module")
 def candidate():
     text = Path(TOPOLOGY).read_text()
@@ -100,6 +111,8 @@ def test_slot_activity_term_penalizes_a_silent_slot(candidate):
     (["--slot-ou-std", "nan"], "--slot-ou-std must be a number in [0, 1]"),
     (["--slot-ou-tau", "0"], "--slot-ou-tau must be a positive"),
     (["--perturbed-states", "-1"], "--perturbed-states must be 0 or more"),
+    (["--every-slot"], "--every-slot needs --slot-offset"),
+    (["--slot-offset", "0.2", "--perturbed-episode", "0.5"], "--perturbed-episode must be longer than 1 s"),
 ])
 def test_bad_robustness_options(argv, message, tmp_path, capsys):
     code = main(["optimize", TOPOLOGY, "--speed", "1.2", "--out", str(tmp_path / "x.params.json"), *argv])
