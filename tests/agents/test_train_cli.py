@@ -153,7 +153,6 @@ def test_a_corrupt_checkpoint_is_reported(short_run, tmp_path, capsys, fails):
           "is corrupt: its checksum does not match", "hint: delete it to resume from step_000000000200.ckpt")
 
 
-@pytest.mark.slow
 def test_interrupted_run_saves_a_checkpoint_and_resumes(tmp_path):
     """Ctrl-C: the run saves where it is and exits 130; --resume continues from that step."""
     run = tmp_path / "run"
