@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint install clean
+.PHONY: demo test test-fast fuzz lint install clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -30,6 +30,11 @@ test: $(STAMP)
 # the development loop: everything but the tests marked `slow` (pyproject.toml lists the marker)
 test-fast: $(STAMP)
 	MUJOCO_GL=egl $(BIN)/pytest -m "not slow"
+
+# a nightly-size run of the property/fuzz tests (tests/test_reliability.py, tests/lang/test_lang_fuzz.py):
+# 2 000 examples per property instead of CI's 25
+fuzz: $(STAMP)
+	REFLEXDSL_FUZZ_EXAMPLES=2000 MUJOCO_GL=egl $(BIN)/pytest tests/test_reliability.py -k "fuzz or any_text or mutated" -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check reflexdsl envs agents tests examples

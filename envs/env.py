@@ -146,7 +146,9 @@ class H0918WalkEnv(gym.Env):
         if self.mode == "residual":
             if action.shape != (len(self.residual_names),):
                 raise ValueError(f"residual action must have {len(self.residual_names)} values, got {action.shape}")
-            residual = np.clip(action, -1.0, 1.0).reshape(1, -1)
+            # a non-finite action goes to the kernel unclipped (clipping would turn ±inf into ±1): its NaN policy
+            # refuses it, which ends the episode with info["error"] (docs/ENV.md)
+            residual = (np.clip(action, -1.0, 1.0) if np.isfinite(action).all() else action).reshape(1, -1)
             self._prev_delta_p[:] = self._delta_p
             self._delta_p[:] = self.kernel.residual_scale * np.asarray(self.kernel.residual_nominal) * residual[0]
         elif self.mode == "direct":

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+import reflexdsl
+
 from .gait_phase import GaitStateMachine, GaitThresholds
 from .model import COORDINATES, H0918, MUSCLES
 from .recorder import Recorder
@@ -209,7 +211,11 @@ class Walker:
         if excitation is not None:
             np.clip(excitation, 0.0, 1.0, out=self.excitation)
         else:
-            u = self.kernel.step(self.sensors, self.phase, residual)
+            try:
+                u = self.kernel.step(self.sensors, self.phase, residual)
+            except reflexdsl.NonFiniteInput as exc:  # the kernel's NaN policy: end the episode, say why
+                self.error = f"{exc} at t = {self.time:.3f} s"
+                return False
             self.excitation[:] = u[0]
         d.ctrl[:18] = self.excitation
         self._apply_pushes()

@@ -24,6 +24,7 @@ _EXPORTS = {
     "Diagnostic": "reflexdsl.lang.diagnostics",
     "Topology": "reflexdsl.lang.model.topology",
     "Kernel": "reflexdsl.lang.backend.kernel",
+    "NonFiniteInput": "reflexdsl.lang.backend.kernel",
     "ReferenceInterpreter": "reflexdsl.lang.backend.interpreter",
     "write_params": "reflexdsl.lang.tools.paramfile",
     "read_params": "reflexdsl.lang.tools.paramfile",
@@ -36,7 +37,7 @@ __all__ = ["__version__", *_EXPORTS]
 if TYPE_CHECKING:  # for type checkers and editors; at run time the names load lazily
     from reflexdsl.lang.api import compile, load, loads, structure_hash  # noqa: A004, F401
     from reflexdsl.lang.backend.interpreter import ReferenceInterpreter  # noqa: F401
-    from reflexdsl.lang.backend.kernel import Kernel  # noqa: F401
+    from reflexdsl.lang.backend.kernel import Kernel, NonFiniteInput  # noqa: F401
     from reflexdsl.lang.diagnostics import Diagnostic, ReflexError  # noqa: F401
     from reflexdsl.lang.model.topology import Topology  # noqa: F401
     from reflexdsl.lang.tools.graph import topology_graph  # noqa: F401

@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "reflexdsl.commands.optimize",
     "reflexdsl.commands.inspect",
     "reflexdsl.commands.analyze",
+    "reflexdsl.commands.protocol",
     "reflexdsl.commands.train",
     "reflexdsl.commands.bench",
 )

@@ -28,6 +28,7 @@ ROOMS = {
     "reflexdsl.optimize": "optimize",
     "reflexdsl.analysis": "analysis",
     "reflexdsl.bench": "bench",
+    "reflexdsl.protocol": "protocol",
     "reflexdsl.commands": "commands",
     "reflexdsl.cli": "cli", "reflexdsl.__main__": "cli",
 }
@@ -41,7 +42,8 @@ MAY_IMPORT = {
     "analysis": {"core", "public", "lang"},
     "optimize": {"core", "public", "lang", "envs", "agents", "analysis"},
     "bench": {"core", "public", "lang", "envs", "agents"},
-    "commands": {"core", "public", "lang", "envs", "agents", "analysis", "optimize", "bench"},
+    "protocol": {"core", "public", "lang", "envs", "agents", "analysis"},
+    "commands": {"core", "public", "lang", "envs", "agents", "analysis", "optimize", "bench", "protocol"},
     "cli": {"core", "public", "commands"},
 }
 

@@ -56,8 +56,20 @@ def run_analysis(trajectories: list[Trajectory], labels: list[str] | None = None
             written += write_figures(analyses, out)
         written.append(write_text_atomic(out / TABLE_FILE, format_table(result)))
         result["files"] = [p.name for p in written] + [METRICS_FILE]
-        write_json_atomic(out / METRICS_FILE, result)
+        write_json_atomic(out / METRICS_FILE, json_safe(result))
     return result
+
+
+def json_safe(obj: Any) -> Any:
+    """`obj` with every NaN or ±inf float replaced by None, so metrics.json is valid JSON (a metric that cannot
+    be measured, e.g. a symmetry index of a walk with no cycles of one leg, is null)."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def _per_run_speeds(target_speed, n: int) -> list[float | None]:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from . import options
+
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
@@ -47,6 +49,9 @@ def run(args) -> int:
                             hint="give one speed for all or one per trajectory", exit_code=2)
         if any(not v > 0 for v in args.speed):
             raise UserError("--speed must be positive (m/s)", exit_code=2)
+    options.check_all(args, {"--speed": options.real(0, 3, lo_open=True), "--skip-first": options.whole(0, 10_000),
+                             "--skip-last": options.whole(0, 10_000)})
+    options.output_path(args.out, "--out", folder=True)
     trajectories = [Trajectory.load(path) for path in args.trajectories]
     result = run_analysis(trajectories, labels=args.labels, reference=args.reference, out_dir=args.out,
                           target_speed=args.speed, skip_first=args.skip_first, skip_last=args.skip_last,

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from . import options
+
 EXAMPLES = """examples:
   reflexdsl compile topologies/h0918_rs2.reflex                   # summary
   reflexdsl compile topologies/h0918_rs2.reflex --emit json --out out/rs2.plan.json
@@ -50,8 +52,11 @@ def run(args) -> int:
 
     if not args.dt > 0:
         raise UserError(f"--dt must be positive, not {args.dt}", hint="e.g. --dt 0.005")
+    options.check("--dt", args.dt, options.dt)  # finite, 0.1 ms to 100 ms: the history a delay needs stays small
     if args.n_envs < 1:
         raise UserError(f"--n-envs must be at least 1, not {args.n_envs}")
+    options.check("--n-envs", args.n_envs, options.whole(1, 65536))
+    options.output_path(args.out, "--out")
     topo = load(args.file)
     if args.dump_after is not None:
         names = [n for n, _ in PASSES]

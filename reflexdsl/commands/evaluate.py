@@ -9,6 +9,7 @@ from reflexdsl.agents.config import EVAL_SEED_OFFSET
 from reflexdsl.errors import UserError
 from reflexdsl.fileio import write_json_atomic
 
+from . import options
 from .common import command_parser
 from .scenario import add_scenario_arguments, load_policy_for_user, make_walker_env, scenario_from_args
 
@@ -55,6 +56,10 @@ def run(args) -> int:
 
     if args.episodes < 1:
         raise UserError(f"--episodes must be at least 1, got {args.episodes}")
+    options.check_all(args, {"--episodes": options.whole(1, 100_000),
+                             "--first-seed": options.whole(0, options.MAX_SEED - 100_000),
+                             "--noise": options.real(0), "--from-step": options.whole(0)})
+    options.output_path(args.json, "--json")
     if args.first_seed is None:
         args.first_seed = EVAL_SEED_OFFSET if args.checkpoints else 0
     if args.checkpoints:

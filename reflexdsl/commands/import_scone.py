@@ -26,19 +26,28 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from pathlib import Path
 
+    from reflexdsl.commands.options import output_path
     from reflexdsl.errors import UserError
     from reflexdsl.fileio import write_text_atomic
     from reflexdsl.lang.api import loads
     from reflexdsl.lang.tools.scone import import_scone
 
+    output_path(args.out, "--out")
     path = Path(args.file)
     try:
+        if path.exists() and not path.is_file():
+            raise UserError(f"{path}: not a regular file", exit_code=1)
+        if path.exists() and path.stat().st_size > 16 << 20:
+            raise UserError(f"{path}: over 16 MiB; a SCONE file is a few kilobytes of text", exit_code=1)
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise UserError(f"no such file: {path}", exit_code=1) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise UserError(f"cannot read {path}: {exc}", exit_code=1) from None
-    reflex = import_scone(text, str(path), name=args.name)
+    try:
+        reflex = import_scone(text, str(path), name=args.name)
+    except RecursionError:
+        raise UserError(f"{path}: nested too deeply to read as a SCONE file", exit_code=1) from None
     loads(reflex, args.out or f"<import of {path}>")  # the translation must itself be a valid topology
     if args.out:
         write_text_atomic(args.out, reflex)

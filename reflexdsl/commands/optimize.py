@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 from pathlib import Path
 
 from reflexdsl.errors import UserError
+
+from . import options
 
 EXAMPLES = """examples:
   reflexdsl optimize topologies/h0918_rs2.reflex --speed 1.2 --generations 300 --out topologies/h0918_rs2.speed1.2.params.json
@@ -33,7 +36,8 @@ def register(subparsers) -> None:
     p.add_argument("--backend", choices=("local", "ray"), default="local", help="local process pool or Ray")
     p.add_argument("--ray-address", help="address of an existing Ray cluster (default: start a local one)")
     p.add_argument("--sigma", type=float, default=1.0, help="initial step size in literal stds (default 1)")
-    p.add_argument("--seed", type=int, default=1, help="CMA seed (default 1)")
+    p.add_argument("--seed", type=int, default=1,
+                   help="CMA seed, 1 or more (default 1; cma takes 0 as 'seed from the clock')")
     p.add_argument("--episode", type=float, default=10.0, help="episode length while optimizing, s (default 10)")
     p.add_argument("--initial-states", type=int, default=3, help="initial states per candidate (default 3)")
     p.add_argument("--perturbed-states", type=int, default=0,
@@ -53,6 +57,7 @@ def register(subparsers) -> None:
     p.add_argument("--init", help="start from this parameter file instead of the topology's literals")
     p.add_argument("--weights", help="JSON object overriding objective weights, e.g. '{\"grf\": 20}'")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint beside --out")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out parameter file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (for logs)")
     p.set_defaults(func=run)
 
@@ -67,13 +72,16 @@ def run(args) -> int:
         raise UserError(f"--init {args.init}: no such parameter file", exit_code=1)
     if not args.out.endswith(".json"):
         raise UserError(f"--out {args.out}: a parameter file ends in .json (e.g. NAME.speed1.2.params.json)")
+    stem = Path(args.out).with_suffix("").with_suffix("")
+    earlier_run = any(Path(f"{stem}{suffix}").exists() for suffix in (".ckpt.npz", ".ckpt.pkl"))
+    # --resume (or the checkpoint's own message, below) governs a result that has a run beside it
+    options.output_path(args.out, "--out", force=args.force or args.resume or earlier_run)
     if args.sigma <= 0:
         raise UserError("--sigma must be positive")
     if args.episode <= 1.0:
         raise UserError("--episode must be longer than 1 s")
     if args.initial_states < 1:
         raise UserError("--initial-states must be at least 1")
-    import math
 
     for flag, value in (("--slot-offset", args.slot_offset), ("--slot-ou-std", args.slot_ou_std)):
         if not (math.isfinite(value) and 0.0 <= value <= 1.0):
@@ -89,13 +97,25 @@ def run(args) -> int:
         raise UserError("--every-slot needs --slot-offset", hint="e.g. --every-slot --slot-offset 0.2")
     if args.perturbed_states and not (args.slot_offset or args.slot_ou_std):
         raise UserError("--perturbed-states needs a perturbation", hint="add --slot-offset 0.2 and/or --slot-ou-std 0.2")
+    options.check_all(args, {
+        "--speed": options.real(0, 3, lo_open=True), "--generations": options.whole(1, 100_000),
+        "--popsize": options.whole(4, 10_000), "--workers": options.whole(1, 1024),
+        "--sigma": options.real(0, 100, lo_open=True), "--seed": options.whole(1, options.MAX_SEED),
+        "--episode": options.real(1, 600, lo_open=True), "--initial-states": options.whole(1, 1000),
+        "--perturbed-states": options.whole(0, 1000), "--slot-offset": options.real(0, 1),
+        "--slot-ou-std": options.real(0, 1), "--slot-ou-tau": options.real(0, 100, lo_open=True),
+        "--perturbed-episode": options.real(1, 600, lo_open=True)})
     weights = ObjectiveWeights()
     if args.weights:
         try:
             overrides = json.loads(args.weights)
-            assert isinstance(overrides, dict)
-            weights = ObjectiveWeights(**{**weights.as_dict(), **{k: float(v) for k, v in overrides.items()}})
-        except (ValueError, AssertionError, TypeError) as exc:
+            assert isinstance(overrides, dict), "expected a JSON object of numbers"
+            values = dict(overrides)
+            for key, v in values.items():
+                if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                    raise ValueError(f"{key}: {v!r} is not a finite number")
+            weights = ObjectiveWeights(**{**weights.as_dict(), **{k: float(v) for k, v in values.items()}})
+        except (ValueError, AssertionError, TypeError, RecursionError) as exc:
             raise UserError(f"--weights: {exc}", hint=f"known weights: {', '.join(weights.as_dict())}") from None
     config = OptimizeConfig(topology=args.topology, out=args.out, speed=args.speed, generations=args.generations,
                             popsize=args.popsize, workers=args.workers, backend=args.backend,

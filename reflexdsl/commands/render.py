@@ -31,12 +31,17 @@ def run(args) -> int:
     from pathlib import Path
 
     from reflexdsl.commands.compile import parse_residual
+    from reflexdsl.commands.options import output_path
+    from reflexdsl.errors import UserError
     from reflexdsl.fileio import write_text_atomic
     from reflexdsl.lang.api import compile as compile_topology
     from reflexdsl.lang.api import load
     from reflexdsl.lang.tools.render import _prepare, render, to_dot
 
+    output_path(args.out, "--out")
     topo = load(args.file)
+    if not any(True for _ in topo.pathways()):
+        raise UserError(f"{args.file}: the topology has no pathways, so there is nothing to draw", exit_code=1)
     residual = parse_residual(args.residual)
     if residual is not None:
         compile_topology(topo, residual=residual)  # validates the names (E501–E505)

@@ -9,6 +9,10 @@ from pathlib import Path
 
 from reflexdsl.errors import UserError
 
+from . import options
+
+MAX_POSITION_NOISE, MAX_VELOCITY_NOISE = 0.5, 5.0  # std of the initial-state noise; more starts in a fall
+
 
 def add_scenario_arguments(p) -> None:
     """The episode's conditions shared by `walk` and `evaluate`: length, pushes, weakness."""
@@ -31,6 +35,9 @@ def scenario_from_args(args) -> tuple[list, dict[str, float]]:
         raise UserError(f"--duration must be a positive number of seconds, got {args.duration}")
     if not all(n >= 0 and math.isfinite(n) for n in args.noise):
         raise UserError(f"--noise takes two standard deviations >= 0 (rad, rad/s), got {args.noise[0]} {args.noise[1]}")
+    if args.noise[0] > MAX_POSITION_NOISE or args.noise[1] > MAX_VELOCITY_NOISE:
+        raise UserError(f"--noise {args.noise[0]:g} {args.noise[1]:g}: at most {MAX_POSITION_NOISE:g} rad and "
+                        f"{MAX_VELOCITY_NOISE:g} rad/s", hint="e.g. --noise 0.02 0.1")
     pushes = []
     if args.push is not None:
         if args.push < 0 or not math.isfinite(args.push):
@@ -40,6 +47,10 @@ def scenario_from_args(args) -> tuple[list, dict[str, float]]:
             pushes.append(Push(args.push, args.push_start, args.push_duration, args.push_period))
         except ValueError as exc:
             raise UserError(f"--push: {exc}") from None
+    options.check_all(args, {"--speed": options.real(0, 3, lo_open=True), "--duration": options.real(0.025, 600),
+                             "--push": options.real(0, 10_000), "--push-start": options.real(0, 3600),
+                             "--push-duration": options.real(0, lo_open=True),
+                             "--push-period": options.real(0, 3600, lo_open=True)})
     return pushes, parse_weakness(args.weakness)
 
 

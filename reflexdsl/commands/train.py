@@ -27,6 +27,8 @@ from reflexdsl.agents.config import SCHEDULES, WALKER_MODES
 from reflexdsl.errors import UserError
 from reflexdsl.resources import DEFAULT_TOPOLOGY
 
+from . import options
+
 # RunOptions field -> the flag (its dest) that overrides it when a --config file gives it
 RECIPE_OPTION_FLAGS = {"steps": "steps", "n_envs": "envs", "seed": "seed", "vectorization": "vector",
                        "schedule": "schedule", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
@@ -109,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
             raise UserError("--config starts a new run; --resume continues one with its own config",
                             hint="drop one of them")
         _apply_recipe(args)
+    options.check_all(args, {"--seed": options.seed, "--speed": options.real(0, 3, lo_open=True)})
     if args.steps is None:
         raise UserError("--steps is required", hint="e.g. --steps 2e6, or a --config whose options give steps")
     if args.resume:

@@ -7,6 +7,7 @@ from pathlib import Path
 from reflexdsl.errors import UserError
 from reflexdsl.resources import DEFAULT_TOPOLOGY
 
+from . import options
 from .common import command_parser
 from .scenario import add_scenario_arguments, load_policy_for_user, make_walker_env, scenario_from_args
 
@@ -56,9 +57,13 @@ def run(args) -> int:
         raise UserError(f"{args.params}: no such parameter file", hint="make one with `reflexdsl optimize`",
                         exit_code=1)
     pushes, weakness = scenario_from_args(args)
-    for option, path, suffix in (("--sto", args.sto, ".sto"), ("--npz", args.npz, ".npz")):
-        if path and Path(path).suffix != suffix:  # checked now, not after a 25 s run
+    options.check_all(args, {"--seed": options.seed})
+    for option, path, suffix in (("--sto", args.sto, ".sto"), ("--npz", args.npz, ".npz"),
+                                 ("--video", args.video, ".mp4")):
+        if path and Path(path).suffix.lower() != suffix:  # checked now, not after a 25 s run
             raise UserError(f"{option} {path}: the file name must end in {suffix}")
+        options.output_path(path, option)
+    options.output_path(args.analyze, "--analyze", folder=True)
     policy = None
     mode = "reflex"
     if args.policy:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import stat
 from pathlib import Path
 
 from reflexdsl.lang.backend.kernel import Kernel
@@ -10,16 +11,27 @@ from reflexdsl.lang.backend.lower import lower
 from reflexdsl.lang.checks.registry import check_slots, run_checks
 from reflexdsl.lang.diagnostics import Diagnostic, ReflexError, make
 from reflexdsl.lang.frontend.build import build
-from reflexdsl.lang.frontend.syntax import parse
+from reflexdsl.lang.frontend.syntax import normalize_source, parse
 from reflexdsl.lang.model.fingerprint import structure_hash as _structure_hash
 from reflexdsl.lang.model.topology import Topology
 from reflexdsl.lang.passes.pipeline import resolve
+
+MAX_SOURCE_BYTES = 1 << 20  # a larger .reflex file is refused (E100) before it is read (1 MiB: ~30 000 pathways, ~15 s)
 
 
 def read_source(path: str | os.PathLike) -> str:
     """The text of a `.reflex` file; unreadable files become a ReflexError (E100), not a traceback."""
     p = Path(path)
     try:
+        mode = p.stat().st_mode  # stat, not open: opening a FIFO would wait for a writer forever
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError
+        if not stat.S_ISREG(mode):
+            raise ReflexError([make("E100", str(p), None, "not a regular file (a FIFO, socket or device)",
+                                    "give the path of a .reflex text file")])
+        if p.stat().st_size > MAX_SOURCE_BYTES:
+            raise ReflexError([make("E100", str(p), None, f"the file is over {MAX_SOURCE_BYTES >> 20} MiB",
+                                    "a .reflex topology is a few kilobytes of text")])
         data = p.read_bytes()
     except FileNotFoundError:
         raise ReflexError([make("E100", str(p), None, "no such file",
@@ -29,7 +41,7 @@ def read_source(path: str | os.PathLike) -> str:
     except OSError as exc:
         raise ReflexError([make("E100", str(p), None, f"cannot read the file: {exc.strerror or exc}")]) from None
     try:
-        return data.decode("utf-8")
+        return normalize_source(data.decode("utf-8"))
     except UnicodeDecodeError as exc:
         line = data[:exc.start].count(b"\n") + 1
         col = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
@@ -39,6 +51,7 @@ def read_source(path: str | os.PathLike) -> str:
 
 def analyse(text: str, filename: str = "<string>") -> tuple[Topology | None, list[Diagnostic]]:
     """Parse, build and check without raising: (topology or None, every diagnostic)."""
+    text = normalize_source(text)
     result = parse(text, filename)
     if result.tree is None:
         return None, result.diagnostics
@@ -53,6 +66,7 @@ def analyse(text: str, filename: str = "<string>") -> tuple[Topology | None, lis
 def loads(text: str, filename: str = "<string>") -> Topology:
     """A checked `Topology` from source text; raises ReflexError listing every diagnostic on errors.
     Warnings of a valid file are kept in `topo.diagnostics`."""
+    text = normalize_source(text)
     topo, diagnostics = analyse(text, filename)
     if topo is None or any(d.is_error for d in diagnostics):
         raise ReflexError(diagnostics, text)

@@ -61,6 +61,7 @@ CODES: dict[str, str] = {
     "E406": "an output range in the wrong order",
     "E407": "a residual scale that is not positive",
     "E408": "a default std factor or floor that is not positive",
+    "E409": "a delay longer than the kernel keeps (over 1 s, or over 100 000 control steps)",
     # residual slots
     "E501": "a residual slot naming a parameter that does not exist",
     "E502": "a residual slot on a parameter whose nominal value is 0",
@@ -74,6 +75,7 @@ CODES: dict[str, str] = {
     "W604": "a group that no pathway uses",
     "W605": "a muscle or degree of freedom the model does not have",
     "W606": "a term whose gain is fixed at 0",
+    "W607": "a residual slot on a clipped term whose threshold sits at the top of its range",
     # parameter files
     "E701": "a parameter file that is not valid JSON",
     "E702": "a parameter file of another format",
@@ -111,8 +113,9 @@ class Diagnostic:
     def is_error(self) -> bool:
         return self.severity == ERROR
 
-    def format(self, source: str | None = None) -> str:
-        """`file:line:col: CODE: message`, then the source line with a caret and the hint."""
+    def format(self, source: str | None = None, rows: list[str] | None = None) -> str:
+        """`file:line:col: CODE: message`, then the source line with a caret and the hint (`rows`: the source
+        already split into lines, so rendering many diagnostics stays linear)."""
         where = self.file
         if self.line is not None:
             where += f":{self.line}"
@@ -120,7 +123,7 @@ class Diagnostic:
                 where += f":{self.col}"
         kind = "" if self.severity == ERROR else "warning "
         lines = [f"{where}: {kind}{self.code}: {self.message}"]
-        excerpt = _excerpt(source, self.line, self.col, self.end_col)
+        excerpt = _excerpt(source, self.line, self.col, self.end_col, rows)
         if excerpt:
             lines.extend(excerpt)
         if self.hint:
@@ -128,10 +131,17 @@ class Diagnostic:
         return "\n".join(lines)
 
 
-def _excerpt(source: str | None, line: int | None, col: int | None, end_col: int | None) -> list[str]:
+def source_rows(source: str) -> list[str]:
+    """The source's lines as the parser counts them ("\n" after CR/CRLF became LF)."""
+    return source.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+
+
+def _excerpt(source: str | None, line: int | None, col: int | None, end_col: int | None,
+             rows: list[str] | None = None) -> list[str]:
     if source is None or line is None:
         return []
-    rows = source.splitlines()
+    if rows is None:
+        rows = source_rows(source)
     if not 1 <= line <= len(rows):
         return []
     text = "".join(c if c.isprintable() else ("?" if c != "\t" else " ") for c in rows[line - 1])
@@ -198,9 +208,18 @@ class ReflexError(UserError):
         return render(self.diagnostics, self.source)
 
 
+MAX_RENDERED = 200  # diagnostics printed in full; the rest are counted (a file with 20 000 errors prints in ~1 s)
+
+
 def render(diagnostics: Iterable[Diagnostic], source: str | None = None) -> str:
+    """Every diagnostic (at most MAX_RENDERED, then a count of the rest) and the summary line; linear in their
+    number and the source's size."""
     diagnostics = list(diagnostics)
-    body = "\n".join(d.format(source) for d in sorted(diagnostics, key=sort_key))
+    rows = source_rows(source) if source is not None else None
+    shown = sorted(diagnostics, key=sort_key)
+    body = "\n".join(d.format(source, rows) for d in shown[:MAX_RENDERED])
+    if len(shown) > MAX_RENDERED:
+        body += f"\n… {len(shown) - MAX_RENDERED} more diagnostics not shown (the first {MAX_RENDERED} are above)"
     n_err = sum(d.is_error for d in diagnostics)
     n_warn = len(diagnostics) - n_err
     if n_err or n_warn:

@@ -7,8 +7,6 @@ parameter; bounds come from the topology's literals. Parameters whose std is 0 a
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import pickle
 import signal
 import time
 from dataclasses import asdict, dataclass, field
@@ -17,12 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from reflexdsl.errors import UserError
-from reflexdsl.fileio import atomic_write, write_text_atomic
+from reflexdsl.fileio import write_text_atomic
 
+from . import checkpoint as ckpt
 from .backends import make_backend
 from .objective import INIT_OFFSET_COORDINATES, PELVIS_HEIGHT, EpisodeSettings, Evaluator, SearchSpace
 
-CHECKPOINT_FORMAT = "reflexdsl.cma-checkpoint/1"
+CHECKPOINT_FORMAT = ckpt.FORMAT
 
 
 @dataclass
@@ -46,7 +45,7 @@ class OptimizeConfig:
 
     @property
     def checkpoint_path(self) -> Path:
-        return Path(self.out).with_suffix("").with_suffix(".ckpt.pkl")
+        return Path(self.out).with_suffix("").with_suffix(".ckpt.npz")
 
     @property
     def log_path(self) -> Path:
@@ -94,22 +93,25 @@ def optimize(config: OptimizeConfig, progress=True) -> dict:
     z_lower = np.where(free, (space.lower - space.x0) / np.where(free, space.std, 1.0), 0.0)
     z_upper = np.where(free, (space.upper - space.x0) / np.where(free, space.std, 1.0), 0.0)
 
-    state = None
-    if config.resume:
-        state = _read_checkpoint(config, space)
-    elif config.checkpoint_path.exists():
+    legacy = ckpt.legacy_path(config.checkpoint_path)
+    if legacy.exists():
+        raise UserError(f"{legacy} is an optimizer checkpoint in the old pickle format, which is never loaded "
+                        "(unpickling a file can run arbitrary code)",
+                        hint=f"delete it and start over; the best parameters so far are in {config.out}",
+                        exit_code=1)
+    if not config.resume and config.checkpoint_path.exists():
         raise UserError(f"{config.checkpoint_path} exists from an earlier run",
                         hint="add --resume to continue it, or delete it to start over")
-    if state is None:
-        options = {"bounds": [z_lower.tolist(), z_upper.tolist()], "seed": config.seed, "verbose": -9,
-                   "fixed_variables": {int(i): 0.0 for i in np.flatnonzero(~free)} or None}
-        if config.popsize:
-            options["popsize"] = config.popsize
-        es = cma.CMAEvolutionStrategy(np.zeros(len(space.names)), config.sigma, options)
-        state = {"format": CHECKPOINT_FORMAT, "es": es, "generation": 0, "best_x": space.x0.copy(),
-                 "best": None, "history": [], "wall_s": 0.0, "space_names": space.names,
-                 "space_x0": space.x0, "space_std": space.std, "config": _config_dict(config)}
-    es = state["es"]
+    options = {"bounds": [z_lower.tolist(), z_upper.tolist()], "seed": config.seed, "verbose": -9,
+               "fixed_variables": {int(i): 0.0 for i in np.flatnonzero(~free)} or None}
+    if config.popsize:
+        options["popsize"] = config.popsize
+    es = cma.CMAEvolutionStrategy(np.zeros(len(space.names)), config.sigma, options)
+    state = {"format": CHECKPOINT_FORMAT, "es": es, "generation": 0, "best_x": space.x0.copy(),
+             "best": None, "history": [], "wall_s": 0.0, "space_names": space.names,
+             "space_x0": space.x0, "space_std": space.std, "config": _config_dict(config), "asks": [], "told": []}
+    if config.resume:
+        state = _read_checkpoint(config, space, state)
     backend = make_backend(config.backend, text, str(config.topology), settings, space.names, config.workers,
                            config.ray_address)
 
@@ -133,6 +135,8 @@ def optimize(config: OptimizeConfig, progress=True) -> dict:
             results = backend.map(xs, state["generation"])
             costs = [r["cost"] for r in results]
             es.tell(zs, costs)
+            state["asks"].append(np.array(zs, dtype=np.float64))
+            state["told"].append(np.array(costs, dtype=np.float64))
             wall = time.perf_counter() - t0
             state["wall_s"] += wall
             state["generation"] += 1
@@ -190,25 +194,28 @@ def _config_dict(config: OptimizeConfig) -> dict:
 
 
 def _write_checkpoint(config: OptimizeConfig, state: dict) -> None:
-    payload = pickle.dumps(state)
-    digest = hashlib.sha256(payload).hexdigest().encode()
-    atomic_write(config.checkpoint_path, digest + b"\n" + payload)
+    ckpt.write(config.checkpoint_path, state)
 
 
-def _read_checkpoint(config: OptimizeConfig, space: SearchSpace) -> dict:
+def _read_checkpoint(config: OptimizeConfig, space: SearchSpace, fresh: dict) -> dict:
+    """The run state of the checkpoint beside --out, its CMA-ES replayed into `fresh["es"]` (see checkpoint.py)."""
     path = config.checkpoint_path
     if not path.exists():
         raise UserError(f"--resume: no checkpoint at {path}", hint="run once without --resume", exit_code=1)
-    blob = path.read_bytes()
-    digest, _, payload = blob.partition(b"\n")
-    if hashlib.sha256(payload).hexdigest().encode() != digest:
-        raise UserError(f"{path} is corrupt (checksum mismatch)", hint="delete it to start over", exit_code=1)
-    state = pickle.loads(payload)
-    if state.get("format") != CHECKPOINT_FORMAT or state.get("space_names") != space.names:
+    meta, arrays = ckpt.read(path)
+    if meta["space_names"] != space.names:
         raise UserError(f"{path} belongs to another topology or search space", exit_code=1)
-    if not (np.allclose(state["space_x0"], space.x0) and np.allclose(state["space_std"], space.std)):
+    if not (np.allclose(arrays["space_x0"], space.x0) and np.allclose(arrays["space_std"], space.std)):
         raise UserError(f"{path} started from other initial values", hint="resume with the same --init", exit_code=1)
-    return state
+    for key in ("seed", "sigma", "popsize"):
+        if meta["config"].get(key) != getattr(config, key):
+            raise UserError(f"{path} was written with {key} {meta['config'].get(key)!r}, not {getattr(config, key)!r}",
+                            hint="resume with the options of the first run", exit_code=2)
+    es = fresh["es"]
+    ckpt.replay(path, es, arrays["asks"], arrays["costs"])
+    return {**fresh, "generation": meta["generation"], "best_x": arrays["best_x"], "best": meta["best"],
+            "history": meta["history"], "wall_s": meta["wall_s"], "space_x0": arrays["space_x0"],
+            "space_std": arrays["space_std"], "asks": list(arrays["asks"]), "told": list(arrays["costs"])}
 
 
 def _write_log(path: Path, history: list[dict]) -> None:

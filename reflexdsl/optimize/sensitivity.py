@@ -236,7 +236,8 @@ def effects_figure(effects: list[ParameterEffect], path, title: str, slots: dict
     shown = effects[:top][::-1]
     fig, ax = plt.subplots(figsize=(6.5, max(3.0, 0.22 * len(shown) + 1.2)), dpi=150)
     colors = ["tab:orange" if e.name in slots else ("tab:gray" if not e.survivable else "tab:blue") for e in shown]
-    ax.barh(range(len(shown)), [e.effect for e in shown], color=colors)
+    ax.barh(range(len(shown)), [e.effect for e in shown], color=colors,
+            hatch=["//" if e.name in slots and not e.survivable else "" for e in shown], edgecolor="white")
     ax.set_yticks(range(len(shown)), [f"{e.name}" + (f"  ({slots[e.name]})" if e.name in slots else "")
                                       for e in shown], fontsize=7)
     ax.set_xlabel("effect: |Δreturn|/|return| + |Δspeed|/v*", fontsize=8)
@@ -244,8 +245,10 @@ def effects_figure(effects: list[ParameterEffect], path, title: str, slots: dict
     ax.set_title(title, fontsize=9)
     from matplotlib.patches import Patch
 
-    ax.legend(handles=[Patch(color="tab:orange", label="residual slot"), Patch(color="tab:blue", label="survivable"),
-                       Patch(color="tab:gray", label="a start falls")], fontsize=7, loc="lower right")
+    ax.legend(handles=[Patch(color="tab:orange", label="residual slot"),
+                       Patch(facecolor="tab:orange", hatch="//", edgecolor="white", label="residual slot, a start falls"),
+                       Patch(color="tab:blue", label="survivable"), Patch(color="tab:gray", label="a start falls")],
+              fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -77,6 +77,7 @@ CASES = [
     ("E406", edit("during all", "output in [1, 0]\nduring all"), 5, 1, "is empty"),
     ("E407", BASE + "residual scale 0 {\n  a1 = all.soleus.KF\n}\n", 8, 16, "must be positive"),
     ("E408", edit("during all", "std factor 0\nduring all"), 5, 12, "must be positive"),
+    ("E409", edit("delay 20 ms", "delay 2 s"), 6, 34, "over the maximum of 1 s"),
     ("E501", BASE + "residual {\n  a1 = all.solues.KF\n}\n", 9, 8, "not a parameter"),
     ("E502", edit("gain 1 in [0, 2]", "gain 0 in [-1, 2]") + "residual {\n  a1 = all.soleus.KF\n}\n", 9, 8,
      "nominal value is 0"),
@@ -91,6 +92,8 @@ CASES = [
     ("W605", edit("topology t", "topology t\nmodel H0918").replace("tib_ant", "tibialis"), 3, 16,
      "has no muscle `tibialis`"),
     ("W606", edit(PATHWAY, PATHWAY + "  tib_ant force(gain 0) delay 20 ms\n"), 7, 22, "fixed at 0"),
+    ("W607", edit(PATHWAY, "  soleus length(gain 1 in [0, 2], rest 1.99 in [0, 2]) delay 20 ms\n")
+     + "residual {\n  a1 = all.soleus.KL\n}\n", 9, 8, "clipped at `all.soleus.L0` = 1.99, at the top of its range"),
 ]
 
 
@@ -170,6 +173,21 @@ def _good_params(tmp_path) -> tuple[dict, object]:
     topo = reflexdsl.loads(BASE, "base.reflex")
     path = reflexdsl.write_params(tmp_path / "good.json", reflexdsl.compile(topo))
     return json.loads(path.read_text()), topo
+
+
+def test_w607_is_quiet_below_the_bound_and_reads_parameter_file_values(tmp_path):
+    from reflexdsl.lang.checks.slots import silenced_slots
+
+    text = edit(PATHWAY, "  soleus length(gain 1 in [0, 2], rest 1.2 in [0, 2]) delay 20 ms\n") + (
+        "residual {\n  a1 = all.soleus.L0\n}\n")
+    topo, diagnostics = analyse(text, "case.reflex")
+    assert not [d for d in diagnostics if d.code == "W607"]  # a threshold in range: quiet
+    resolved = resolve(topo)
+    assert silenced_slots(resolved, {"all.soleus.L0": 1.5}) == []
+    hits = silenced_slots(resolved, {"all.soleus.L0": 1.97}, source="x.params.json")
+    assert [d.code for d in hits] == ["W607"] and "= (in x.params.json) 1.97" in hits[0].message
+    signed = text.replace("topology t", "topology t\nclip velocity")  # a signed length term is never silenced
+    assert silenced_slots(resolve(analyse(signed, "s.reflex")[0]), {"all.soleus.L0": 1.99}) == []
 
 
 def test_good_params_read(tmp_path):

@@ -87,10 +87,10 @@ def test_existing_checkpoint_needs_resume(tmp_path, capsys):
 
 def test_corrupt_checkpoint_is_reported(tmp_path, capsys):
     out = tmp_path / "b.params.json"
-    ckpt = tmp_path / "b.ckpt.pkl"
+    ckpt = tmp_path / "b.ckpt.npz"
     ckpt.write_bytes(b"0" * 64 + b"\nnot a pickle")
     assert main(["optimize", TOPOLOGY, "--speed", "1.2", "--out", str(out), "--resume", *TINY]) == 1
-    assert "corrupt" in capsys.readouterr().err
+    assert "is not a readable optimizer checkpoint" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("args, code, message", [
@@ -119,7 +119,6 @@ def test_an_init_file_of_another_topology_is_refused(tmp_path, capsys):
     assert "h0918_gh2010" in capsys.readouterr().err
 
 
-@pytest.mark.slow
 def test_ctrl_c_saves_and_resume_continues(tmp_path):
     out = tmp_path / "d.params.json"
     cmd = [sys.executable, "-m", "reflexdsl", "optimize", TOPOLOGY, "--speed", "1.2", "--out", str(out),

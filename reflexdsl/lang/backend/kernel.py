@@ -16,6 +16,7 @@ For n_envs > 1 it is the transposed view of a (muscles, n_envs) buffer, not C-co
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -24,6 +25,36 @@ from reflexdsl.lang.backend.batch import Batch
 from reflexdsl.lang.backend.layout import Shared
 from reflexdsl.lang.backend.plan import KernelPlan
 from reflexdsl.lang.backend.single import SingleEnv
+
+
+class NonFiniteInput(ValueError):
+    """`Kernel.step` was given a non-finite residual action, or a non-finite sensor reading reached the output."""
+
+
+def _checked(raw):
+    """The NaN policy around a generated step function: reject, never pass through.
+
+    - a residual action with a NaN or ±inf entry raises NonFiniteInput before anything is computed (the kernel's
+      state is untouched);
+    - a NaN in the excitations (from a NaN sensor reading, or ±inf meeting a zero or an opposite ±inf) raises
+      NonFiniteInput; the bad reading is then in the sensor history, so `reset()` before stepping again.
+      A ±inf reading that stays ±inf is clamped to the output range like any large value (the excitations are
+      always finite); the walker never produces one (its health check ends the episode first).
+    The checks are two sums over the small action and output arrays (≈1–2 µs a step); valid outputs are unchanged.
+    """
+    isfinite, isnan, total = math.isfinite, math.isnan, np.sum
+
+    def step(sensors, phase, residual=None):
+        if residual is not None and not isfinite(total(residual)):
+            raise NonFiniteInput("the residual action is not finite (NaN or ±inf)")
+        u = raw(sensors, phase, residual)
+        if isnan(u.sum()):
+            raise NonFiniteInput("a non-finite sensor reading reached the excitations (NaN)")
+        return u
+
+    step.__doc__ = raw.__doc__
+    step.__wrapped__ = raw
+    return step
 
 
 class Kernel:
@@ -65,7 +96,7 @@ class Kernel:
         self._ns = self._layout.namespace
         code = compile(self.source, f"<reflexdsl kernel {plan.name}>", "exec")
         exec(code, self._ns)
-        self.step = self._ns["step"]
+        self.step = _checked(self._ns["step"])
 
     # ---- parameters ---------------------------------------------------------------------------------
     @property
@@ -128,7 +159,8 @@ class Kernel:
         self._state[1] = int(self._fresh.any())
 
     def step(self, sensors: Mapping[str, np.ndarray], phase: np.ndarray, residual=None) -> np.ndarray:  # noqa: D401
-        """Replaced per instance by the generated step function (see `source`)."""
+        """Replaced per instance by the generated step function (see `source`), wrapped in the NaN policy
+        (`_checked`): a non-finite residual action, or a NaN reaching the excitations, raises NonFiniteInput."""
         raise NotImplementedError  # pragma: no cover
 
     def __repr__(self) -> str:

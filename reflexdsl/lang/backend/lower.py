@@ -21,7 +21,7 @@ from reflexdsl.lang.backend.plan import (
     WindowPlan,
     delay_steps,
 )
-from reflexdsl.lang.diagnostics import Diagnostic, make
+from reflexdsl.lang.diagnostics import Diagnostic, ReflexError, make
 from reflexdsl.lang.model.fingerprint import structure_hash
 from reflexdsl.lang.model.names import ParameterTable, field_names, parameter_table
 from reflexdsl.lang.model.topology import (
@@ -53,6 +53,8 @@ class _Fixed:
             self.values.append(key)
         return self.index[key]
 
+
+MAX_HISTORY_STEPS = 100_001  # sensor history rows a kernel may keep (E409 beyond)
 
 @dataclass
 class _Layout:
@@ -235,6 +237,10 @@ def lower(topo: Topology, dt: float = 0.005, residual: list[str] | None = None) 
         lower_pathway(topo, block, p, lay, channels, ref, dt, out)
     terms = sorted(out.terms, key=lambda t: not t.clip)  # clipped terms first, so clipping is one slice
     history = 1 + max([t.delay_steps for t in terms] + [w.delay_steps for w in out.windows] + [0])
+    if history > MAX_HISTORY_STEPS:  # the ring buffer would be history × envs × channels floats: refuse first
+        raise ReflexError([make("E409", topo.file, None,
+                                f"the longest delay is {history - 1} control steps of {dt:g} s, over the maximum of "
+                                f"{MAX_HISTORY_STEPS - 1}", "use a larger control step or shorter delays")])
     slot_names, slot_params, scale = residual_slots(topo, table, residual)
     lo, hi = (float(v.value) for v in topo.output)
     return KernelPlan(

@@ -58,6 +58,7 @@ RULES: tuple[Rule, ...] = (
     Rule("E402", REFERENCES, values.value_outside_bounds),
     Rule("E311", REFERENCES, values.delay_without_unit),
     Rule("E405", REFERENCES, values.negative_delay),
+    Rule("E409", REFERENCES, values.delay_too_long),
     Rule("W602", REFERENCES, values.pathway_without_delay),
     Rule("E406", REFERENCES, values.empty_output_range),
     Rule("E408", REFERENCES, values.std_default_not_positive),
@@ -69,6 +70,7 @@ RULES: tuple[Rule, ...] = (
     Rule("E505", SLOTS, slots.slot_on_gait_setting),
     Rule("E502", SLOTS, slots.slot_on_zero),
     Rule("E504", SLOTS, slots.parameter_in_two_slots),
+    Rule("W607", SLOTS, slots.slot_silenced_by_bound),
 )
 
 

@@ -4,12 +4,13 @@ The slots are the file's, or the names given on the command line (`--residual`),
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 from reflexdsl.lang.diagnostics import Diagnostic, Span, make
-from reflexdsl.lang.model.names import ParameterTable, ParamSpec, literal_table, parameter_table
-from reflexdsl.lang.model.topology import Topology
+from reflexdsl.lang.model.names import ParameterTable, ParamSpec, field_names, literal_table, parameter_table
+from reflexdsl.lang.model.topology import SENSE_FIELDS, Topology
 
 
 @dataclass
@@ -28,6 +29,9 @@ class Slots:
     table: ParameterTable
     refs: list[SlotRef] = field(default_factory=list)
     fixed: dict[str, tuple[str, float]] = field(default_factory=dict)  # any name → (canonical, value)
+    # gain or threshold of a clipped sense term → (its threshold's canonical name, the sense)
+    clipped: dict[str, tuple[str, str]] = field(default_factory=dict)
+    values: dict[str, float] = field(default_factory=dict)  # canonical → value (a parameter file's, or literals)
 
 
 def slots_of(topo: Topology, override: list[str] | None = None) -> Slots | None:
@@ -46,7 +50,50 @@ def slots_of(topo: Topology, override: list[str] | None = None) -> Slots | None:
         if not lit.tunable:
             for name in [canonical, *aliases]:
                 slots.fixed[name] = (canonical, lit.value.value)
+    for block, p in topo.pathways():
+        for term in p.senses:
+            if term.clip and term.rest is not None and term.rest.tunable:
+                gain_f, rest_f = SENSE_FIELDS[term.sense]
+                rest = field_names(topo, block.group, p, rest_f)[0]
+                slots.clipped[rest] = (rest, term.sense)
+                if term.gain is not None:
+                    slots.clipped[field_names(topo, block.group, p, gain_f)[0]] = (rest, term.sense)
+    slots.values = {spec.name: spec.value for spec in table.specs}
     return slots
+
+
+AT_BOUND_SHARE = 0.025  # a threshold within this share of its range from the upper bound "sits at" it
+
+
+def slot_silenced_by_bound(slots: Slots) -> Iterator[Diagnostic]:
+    """W607: a slot on a clipped term whose threshold sits at the top of its range can only act while the
+    sensed value exceeds that threshold, which it may never do (CMA-ES switches a pathway off this way)."""
+    for s in _reflex_slots(slots):
+        if s.spec.name not in slots.clipped:
+            continue
+        rest, sense = slots.clipped[s.spec.name]
+        spec = slots.table.lookup(rest)
+        value = slots.values.get(rest, spec.value)
+        if value >= spec.upper - AT_BOUND_SHARE * (spec.upper - spec.lower):
+            yield make("W607", slots.file, s.span,
+                       f"slot `{s.slot}` modulates `{s.spec.name}`, whose {sense} term is clipped at `{rest}` = "
+                       f"{value:g}, at the top of its range [{spec.lower:g}, {spec.upper:g}]: the pathway fires only "
+                       f"while the {sense} exceeds {value:g}, and may never do",
+                       "lower the threshold or its upper bound, leave the term signed, or choose another slot; "
+                       "`reflexdsl inspect` measures how often the pathway fires")
+
+
+def silenced_slots(topo: Topology, values: dict[str, float], source: str | None = None) -> list[Diagnostic]:
+    """W607 for parameter values other than the literals (a parameter file's, named by `source`), on a
+    resolved topology."""
+    subject = slots_of(topo)
+    if subject is None:
+        return []
+    subject.values = {**subject.values, **values}
+    found = list(slot_silenced_by_bound(subject))
+    if source is not None:
+        found = [dataclasses.replace(d, message=d.message.replace(" = ", f" = (in {source}) ", 1)) for d in found]
+    return found
 
 
 def slot_on_fixed_value(slots: Slots) -> Iterator[Diagnostic]:

@@ -160,6 +160,27 @@ def negative_delay(topo: Topology) -> Iterator[Diagnostic]:
             yield report(topo, "E405", p.delay.span, f"the delay of `{label(p)}` is negative", "delays are ≥ 0")
 
 
+MAX_DELAY_S = 1.0  # a longer delay is E409 (nerve delays are tens of ms); with dt ≥ 0.1 ms ≤ 10 001 history rows
+
+
+def delay_too_long(topo: Topology) -> Iterator[Diagnostic]:
+    """E409: a delay is at most MAX_DELAY_S (the kernel keeps that much sensor history in memory)."""
+    table = constants(topo)
+    for _block, p in topo.pathways():
+        if p.delay is None:
+            continue
+        v = p.delay.value
+        c = table.get(v.const) if v.const else None
+        unit = p.delay.unit or (c.unit if c else None)
+        raw = number(topo, v)
+        if raw is None or unit is None:
+            continue
+        seconds = raw * (1e-3 if unit == "ms" else 1.0)
+        if seconds > MAX_DELAY_S:
+            yield report(topo, "E409", p.delay.span, f"the delay of `{label(p)}` is {seconds:g} s, over the "
+                         f"maximum of {MAX_DELAY_S:g} s", "nerve delays are tens of milliseconds, e.g. `delay 35 ms`")
+
+
 def pathway_without_delay(topo: Topology) -> Iterator[Diagnostic]:
     """W602: a sensory pathway without `delay` reads the current sensors, which no nerve does."""
     for _block, p in topo.pathways():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,11 +73,35 @@ def _expected(names) -> str:
     return ", ".join(spelled)
 
 
+# Characters that some tools (Python's str.splitlines, editors, Unicode) show as a line break but the grammar does
+# not: each is an error wherever it stands (a comment included), so a file never means one thing to the parser and
+# another to the reader. "\f" is whitespace between tokens, as the grammar says, and never a line break.
+LINE_SEPARATORS = {"\v": "a vertical tab", "\x1c": "a file separator", "\x1d": "a group separator",
+                   "\x1e": "a record separator", "\x85": "a next-line character (U+0085)",
+                   "\u2028": "a line separator (U+2028)", "\u2029": "a paragraph separator (U+2029)"}
+_SEPARATOR_RE = re.compile("[" + "".join(LINE_SEPARATORS) + "]")
+
+
+def normalize_source(text: str) -> str:
+    """The text every stage reads: a leading UTF-8 byte-order mark dropped, CRLF and lone CR turned into LF,
+    so CR, CRLF and LF files (with or without a BOM) mean the same; "\n" is then the only line break."""
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    if "\r" in text:
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
+    return text
+
+
+def _position(text: str, at: int) -> Span:
+    line = text.count("\n", 0, at) + 1
+    return Span(line, at - (text.rfind("\n", 0, at) + 1) + 1)
+
+
 def _collect_comments(text: str) -> list[Comment]:
     """Comments straight from the text (the grammar ignores them); a '#' inside nothing else is a comment,
     since no token of the language contains one."""
     comments = []
-    for number, row in enumerate(text.splitlines(), start=1):
+    for number, row in enumerate(text.split("\n"), start=1):
         idx = row.find("#")
         if idx >= 0:
             comments.append(Comment(number, idx + 1, row[idx:].rstrip(), row[:idx].strip() == ""))
@@ -85,13 +110,17 @@ def _collect_comments(text: str) -> list[Comment]:
 
 def parse(text: str, filename: str = "<string>") -> ParseResult:
     """Parse `.reflex` source.  Returns the tree (None on a syntax error) and the diagnostics."""
+    text = normalize_source(text)
     comments = _collect_comments(text)
     if "\x00" in text:
-        at = text.index("\x00")
-        line = text.count("\n", 0, at) + 1
-        col = at - (text.rfind("\n", 0, at) + 1) + 1
-        return ParseResult(None, comments, [make("E100", filename, Span(line, col), "the file contains NUL bytes",
-                                                 "a .reflex file is plain UTF-8 text")])
+        return ParseResult(None, comments, [make("E100", filename, _position(text, text.index("\x00")),
+                                                 "the file contains NUL bytes", "a .reflex file is plain UTF-8 text")])
+    separator = _SEPARATOR_RE.search(text)
+    if separator:
+        return ParseResult(None, comments, [make(
+            "E101", filename, _position(text, separator.start()),
+            f"{LINE_SEPARATORS[separator.group()]} is not allowed in a .reflex file (not even in a comment)",
+            "end lines with a newline; use spaces inside a line")])
     try:
         tree = _parser().parse(text)
     except UnexpectedInput as exc:
@@ -135,7 +164,9 @@ def syntax_diagnostic(exc: UnexpectedInput, text: str, filename: str) -> Diagnos
     span = Span(line, col if isinstance(col, int) and col > 0 else 1)
     if isinstance(exc, UnexpectedToken) and exc.token.type == "$END" or isinstance(exc, UnexpectedEOF):
         expected = _expected(getattr(exc, "expected", ()) or ())
-        rows = text.splitlines() or [""]
+        rows = text.split("\n")
+        while len(rows) > 1 and rows[-1] == "":
+            rows.pop()
         span = Span(len(rows), len(rows[-1]) + 1)
         return make("E103", filename, span, "the file ends in the middle of a statement",
                     f"expected {expected}" if expected else None)

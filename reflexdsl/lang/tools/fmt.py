@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from reflexdsl.lang.diagnostics import ReflexError
 from reflexdsl.lang.frontend.build import build
-from reflexdsl.lang.frontend.syntax import Comment, parse
+from reflexdsl.lang.frontend.syntax import Comment, normalize_source, parse
 from reflexdsl.lang.model.topology import Duration, Param, Pathway, Topology, Value
 
 INDENT = "  "
@@ -25,9 +25,7 @@ def num(x: float) -> str:
     text = repr(float(x))
     if text.endswith(".0"):
         text = text[:-2]
-    if text == "-0":
-        text = "0"
-    return text
+    return text  # "-0" stays "-0": the structure hash tells -0.0 from 0.0
 
 
 def value(v: Value) -> str:
@@ -192,7 +190,7 @@ def _attach(units: list[_Unit], comments: list[Comment]) -> list[Comment]:
 def format_topology(topo: Topology, comments: list[Comment]) -> str:
     units = _units(topo)
     tail = _attach(units, comments)
-    source_lines = (topo.source or "").splitlines()
+    source_lines = (topo.source or "").split("\n")  # "\n" is the only line break (syntax.normalize_source)
 
     def blank(line_no: int) -> bool:
         return 1 <= line_no - 1 <= len(source_lines) and source_lines[line_no - 2].strip() == ""
@@ -242,6 +240,7 @@ def _render(lines: list[tuple[str, str | None]]) -> str:
 
 def format_text(text: str, filename: str = "<string>") -> str:
     """Format source text; raises ReflexError on a syntax error (fmt never guesses)."""
+    text = normalize_source(text)
     result = parse(text, filename)
     if result.tree is None:
         raise ReflexError(result.diagnostics, text)

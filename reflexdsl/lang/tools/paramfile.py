@@ -94,6 +94,29 @@ def write_params(path: str | os.PathLike, kernel_or_topo, values=None, extra: di
     return write_json_atomic(path, doc)
 
 
+MAX_INIT_OFFSET = math.pi  # rad, an initial-pose offset
+MAX_PELVIS_HEIGHT_OFFSET = 0.5  # m
+
+
+def _finite(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _extra_problem(extra: dict) -> str | None:
+    """What is wrong with the `extra` entries the walker reads (None: nothing); the rest of `extra` is free-form."""
+    offsets = extra.get("init_offsets", {})
+    if not isinstance(offsets, dict):
+        return f"`extra.init_offsets` must be an object of coordinate: radians, not {type(offsets).__name__}"
+    for name, v in offsets.items():
+        if not _finite(v) or abs(v) > MAX_INIT_OFFSET:
+            return f"`extra.init_offsets.{name}` = {v!r} is not a number of radians in [-π, π]"
+    height = extra.get("pelvis_height_offset", 0.0)
+    if not _finite(height) or abs(height) > MAX_PELVIS_HEIGHT_OFFSET:
+        return (f"`extra.pelvis_height_offset` = {height!r} is not a number of metres in "
+                f"[-{MAX_PELVIS_HEIGHT_OFFSET:g}, {MAX_PELVIS_HEIGHT_OFFSET:g}]")
+    return None
+
+
 def read_params(path: str | os.PathLike, topo: Topology) -> ParamFile:
     """Read and validate a parameter file against `topo`."""
     where = str(path)
@@ -102,6 +125,8 @@ def read_params(path: str | os.PathLike, topo: Topology) -> ParamFile:
         return ReflexError([make(code, where, None, message, hint)])
 
     try:
+        if Path(path).exists() and not Path(path).is_file():  # a FIFO would block the read forever
+            raise fail("E701", "not a regular file", "give the path of a .params.json file")
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise fail("E701", "no such parameter file", "check the path") from None
@@ -112,6 +137,8 @@ def read_params(path: str | os.PathLike, topo: Topology) -> ParamFile:
     except json.JSONDecodeError as exc:
         raise ReflexError([make("E701", where, None, f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}",
                                 "a parameter file is written by `reflexdsl optimize` or reflexdsl.write_params")]) from None
+    except (ValueError, RecursionError) as exc:  # a 5 000-digit integer, or nesting deeper than Python's stack
+        raise fail("E701", f"not a readable JSON document: {str(exc)[:120] or type(exc).__name__}") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
         raise fail("E702", f"not a reflexdsl parameter file (format {found!r}, expected {FORMAT!r})")
@@ -121,6 +148,9 @@ def read_params(path: str | os.PathLike, topo: Topology) -> ParamFile:
     extra = doc.get("extra", {})
     if not isinstance(extra, dict):
         raise fail("E702", "`extra` must be an object")
+    problem = _extra_problem(extra)
+    if problem:
+        raise fail("E702", problem, "`reflexdsl optimize` writes these; fix or remove the entry")
     want_hash = structure_hash(resolve(topo))
     if doc.get("topology") != topo.name:
         raise fail("E703", f"the file is for topology {doc.get('topology')!r}, not {topo.name!r}",

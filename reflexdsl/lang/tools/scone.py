@@ -237,6 +237,9 @@ class _Importer:
         if gsc is None:
             raise ReflexError([make("E802", self.file, Span(1, 1), "no GaitStateController in this file",
                                     "import-scone translates a GaitStateController block")])
+        if _count(root, "GaitStateController") > 1:  # importing the first would drop the others without a word
+            raise ReflexError([make("E802", self.file, Span(1, 1), "more than one GaitStateController in this file",
+                                    "import-scone translates one controller; split the file")])
         gait: list[tuple[str, Literal]] = []
         symmetric = True
         std_factor = 0.1
@@ -427,6 +430,10 @@ def _find(node: Node, key: str) -> Node | None:
         if found is not None:
             return found
     return None
+
+
+def _count(node: Node, key: str) -> int:
+    return sum((k == key) + _count(child, key) for k, child in node.children)
 
 
 def import_scone(text: str, filename: str = "<string>", name: str | None = None) -> str:

@@ -1,0 +1,260 @@
+"""Episodes of a protocol: the plan (every controller × condition × start), the key that names each one, the
+worker that runs one, and the cache that keeps its result under the run folder.
+
+An episode's key is a SHA-256 over everything that determines it: the controller's files by content (topology,
+parameter file, policy checkpoint), its mode and target speed, the condition (per-muscle strength, pushes,
+length), the start (seed, noise, legs), the walker model file and EPISODE_FORMAT. Labels and condition names
+are not in it: renaming reruns nothing, and the same episode asked for twice (the 100 % soleus level and the
+nominal condition) runs once. Code changes the key does not see; bump EPISODE_FORMAT or delete the cache then.
+
+The cache is DIR/episodes/<key>.json (outcome, gait metrics) beside <key>.npz (the trajectory's columns the
+report needs); the worker writes the .npz, then the .json, each atomically, so a .json means a finished episode
+and an interrupt never leaves a half-written one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reflexdsl.errors import UserError
+from reflexdsl.fileio import write_json_atomic
+from reflexdsl.resources import DEFAULT_TOPOLOGY
+from reflexdsl.trajectory import Trajectory
+
+from .spec import POLICY_METHODS, Condition, Controller, Protocol
+
+EPISODE_FORMAT = 1
+CACHE_FOLDER = "episodes"
+# the trajectory columns the report reads (gait analysis, residual RMS, rendering, the push arrow)
+KEPT_PREFIXES = ("residual.", "limit_torque.knee")
+KEPT_COLUMNS = ("pelvis_tilt", "pelvis_tx", "pelvis_ty", "hip_flexion_r", "knee_angle_r", "ankle_angle_r",
+                "hip_flexion_l", "knee_angle_l", "ankle_angle_l", "com_pos_x", "com_pos_y", "com_vel_x",
+                "grf_r_x", "grf_r_y", "grf_l_x", "grf_l_y", "phase_r", "phase_l", "push_force")
+
+
+def file_hash(path: str | Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+@dataclass
+class ResolvedController:
+    """A protocol controller made concrete: the env mode and files it runs with, or why it cannot run."""
+
+    index: int
+    controller: Controller
+    mode: str | None = None  # "reflex" | "residual" | "direct"
+    topology: str | None = None
+    params: str | None = None
+    policy: str | None = None  # the checkpoint file
+    hashes: dict[str, str] = field(default_factory=dict)
+    missing: str | None = None  # why it does not run
+
+    @property
+    def label(self) -> str:
+        return self.controller.label
+
+
+def resolve_controller(index: int, c: Controller) -> ResolvedController:
+    """Find the files a controller needs; a missing file makes it `missing` (with the reason), not an error."""
+    r = ResolvedController(index, c)
+    if c.method == "cmaes":
+        r.mode, r.topology, r.params = "reflex", c.topology or str(DEFAULT_TOPOLOGY), c.params
+    else:
+        from reflexdsl.agents.checkpoint import CheckpointError
+        from reflexdsl.agents.policy import load_policy
+
+        if not Path(c.policy).exists():
+            r.missing = f"policy {c.policy} not found" + (f" ({c.note})" if c.note else "")
+            return r
+        try:
+            policy = load_policy(c.policy)
+        except CheckpointError as exc:
+            r.missing = f"policy {c.policy} cannot be read: {exc}"
+            return r
+        expected = POLICY_METHODS[c.method]
+        if policy.mode != expected:
+            r.missing = f"policy {c.policy} is a {policy.mode!r} policy, a {c.method} controller needs {expected!r}"
+            return r
+        config = policy.config
+        r.mode = "residual" if policy.mode == "residual" else "direct"
+        r.topology, r.params, r.policy = c.topology or config["topology"], c.params or config["params"], str(policy.source)
+    for what, path in (("topology", r.topology), ("params", r.params), ("policy", r.policy)):
+        if path is None:
+            continue
+        if not Path(path).is_file():
+            r.missing = f"{what} file {path} not found" + (f" ({c.note})" if c.note else "")
+            return r
+        r.hashes[what] = file_hash(path)
+    return r
+
+
+@dataclass(frozen=True)
+class Episode:
+    controller: int  # index into the protocol's controllers
+    condition: str
+    start: int  # 0 = the noise-free start (when [starts].nominal), then the noisy ones
+    key: str
+    spec: dict[str, Any]  # what the worker needs (plain data: it crosses process boundaries)
+
+
+@dataclass
+class Plan:
+    protocol: Protocol
+    controllers: list[ResolvedController]
+    episodes: list[Episode]
+
+    def unique(self) -> list[Episode]:
+        """One episode per key (the same episode may serve two conditions)."""
+        return list({e.key: e for e in self.episodes}.values())
+
+
+def _starts(protocol: Protocol, condition: Condition) -> list[dict]:
+    s = protocol.starts
+    out = []
+    if s.nominal:
+        out.append({"seed": 0, "noise": [0.0, 0.0], "legs": "right"})
+    noisy = s.noisy if condition.noisy is None else condition.noisy
+    out += [{"seed": s.first_seed + i, "noise": [s.position_noise, s.velocity_noise], "legs": s.legs}
+            for i in range(noisy)]
+    return out
+
+
+def plan_episodes(protocol: Protocol) -> Plan:
+    from reflexdsl.envs import walker as walker_module
+
+    model_hash = file_hash(Path(walker_module.__file__).parent / "assets" / "h0918.xml")
+    controllers = [resolve_controller(i, c) for i, c in enumerate(protocol.controllers)]
+    episodes = []
+    for condition in protocol.conditions:
+        duration = condition.duration_s or protocol.duration_s
+        pushes = [{"force_N": p.force, "start_s": p.start, "duration_s": p.duration, "period_s": p.period}
+                  for p in condition.pushes]
+        for r in controllers:
+            if r.missing or not protocol.applies(condition, r.controller):
+                continue
+            for k, start in enumerate(_starts(protocol, condition)):
+                spec = {"format": EPISODE_FORMAT, "mode": r.mode, "topology": r.topology, "params": r.params,
+                        "policy": r.policy, "speed": r.controller.speed, "duration_s": duration,
+                        "weakness": condition.muscle_scales(), "pushes": pushes, **start}
+                identity = {k2: v for k2, v in spec.items() if k2 not in ("topology", "params", "policy")}
+                identity.update(files=r.hashes, model=model_hash)
+                key = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:24]
+                episodes.append(Episode(r.index, condition.name, k, key, spec))
+    return Plan(protocol, controllers, episodes)
+
+
+# ------------------------------------------------------------------ the cache
+class Cache:
+    def __init__(self, out_dir: str | Path):
+        self.folder = Path(out_dir) / CACHE_FOLDER
+
+    def result_path(self, key: str) -> Path:
+        return self.folder / f"{key}.json"
+
+    def trajectory_path(self, key: str) -> Path:
+        return self.folder / f"{key}.npz"
+
+    def has(self, key: str) -> bool:
+        return self.result_path(key).is_file() and self.trajectory_path(key).is_file()
+
+    def load(self, key: str) -> dict | None:
+        try:
+            return json.loads(self.result_path(key).read_text())
+        except (OSError, ValueError):
+            return None
+
+    def trajectory(self, key: str) -> Trajectory:
+        return Trajectory.load(self.trajectory_path(key))
+
+
+# ------------------------------------------------------------------ the worker
+_ENVS: dict[str, Any] = {}  # per process: env by everything but the seed (building one costs ~0.4 s)
+_POLICIES: dict[str, Any] = {}
+_MAX_ENVS = 6
+
+
+def _env_for(spec: dict):
+    from reflexdsl.envs import make
+    from reflexdsl.envs.walker import Push
+
+    env_key = json.dumps({k: v for k, v in spec.items() if k != "seed"}, sort_keys=True)
+    env = _ENVS.get(env_key)
+    if env is None:
+        if len(_ENVS) >= _MAX_ENVS:
+            _ENVS.pop(next(iter(_ENVS))).close()
+        try:
+            env = make(spec["mode"], topology=spec["topology"], params=spec["params"], target_speed=spec["speed"],
+                       duration_s=spec["duration_s"], pushes=[Push(**p) for p in spec["pushes"]],
+                       weakness=spec["weakness"] or None, position_noise=spec["noise"][0],
+                       velocity_noise=spec["noise"][1], swap_legs=spec["legs"] == "left",
+                       random_swap=spec["legs"] == "random", record=True)
+        except ValueError as exc:
+            raise UserError(str(exc), exit_code=1) from None
+        _ENVS[env_key] = env
+    return env
+
+
+def _actor(spec: dict, env):
+    if spec["policy"] is None:
+        shape = env.action_space.shape
+        return lambda obs: np.zeros(shape)
+    policy = _POLICIES.get(spec["policy"])
+    if policy is None:
+        from reflexdsl.agents.threads import setup_torch_threads
+
+        setup_torch_threads(1)
+        from reflexdsl.agents.policy import load_policy
+
+        policy = _POLICIES[spec["policy"]] = load_policy(spec["policy"])
+    if env.action_space.shape != (policy.act_dim,):
+        raise UserError(f"{spec['policy']}: the policy gives {policy.act_dim} actions, the env expects "
+                        f"{env.action_space.shape[0]}", exit_code=1)
+    return policy.act
+
+
+def run_one(job: tuple[str, dict, str]) -> dict:
+    """Run one episode, write its trajectory and result into the cache folder, return the result."""
+    from reflexdsl.agents.evaluation import run_episode, walk_outcome
+    from reflexdsl.analysis.gait import analyse
+
+    key, spec, folder = job
+    folder = Path(folder)
+    started = time.perf_counter()
+    env = _env_for(spec)
+    run = run_episode(env, _actor(spec, env), spec["seed"])
+    outcome = walk_outcome(env, run)
+    traj = env.trajectory({"target_speed_m_s": spec["speed"], "name": key})
+    kept = {n: v for n, v in traj.columns.items() if n in KEPT_COLUMNS or n.startswith(KEPT_PREFIXES)}
+    traj = Trajectory(traj.time, kept, dict(traj.meta))
+    residual_rms = {n.removeprefix("residual."): float(np.sqrt(np.mean(v ** 2))) if len(v) else 0.0
+                    for n, v in kept.items() if n.startswith("residual.")}
+    metrics, analysis_error = None, None
+    try:
+        metrics = analyse(traj, target_speed=spec["speed"]).metrics
+        metrics.pop("source", None)
+    except UserError as exc:
+        analysis_error = exc.message
+    result = {"key": key, "spec": spec, "survived_s": float(outcome["survived_s"]), "fell": bool(run["fell"]),
+              "stop_reason": run["info"].get("stop_reason") if run["fell"] else None,
+              "distance_m": float(outcome["distance"]), "speed_m_s": float(outcome["speed"]),
+              "steps": int(run["length"]), "return": float(run["return"]), "residual_rms": residual_rms,
+              "residual_params": dict(zip(env.residual_names, env.kernel.residual_params, strict=True))
+              if spec["mode"] == "residual" else {},
+              "metrics": metrics, "analysis_error": analysis_error,
+              "wall_s": time.perf_counter() - started, "pid": os.getpid()}
+    folder.mkdir(parents=True, exist_ok=True)
+    traj.save(folder / f"{key}.npz")
+    write_json_atomic(folder / f"{key}.json", result)
+    return result
