@@ -8,6 +8,9 @@ field's comment says why.
 from __future__ import annotations
 
 import dataclasses
+import math
+import types
+import typing
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -113,8 +116,13 @@ class HyperParameters:
         return hparams
 
     def validate(self) -> None:
-        """ValueError naming the first hyperparameter out of its range."""
+        """ValueError naming the first hyperparameter of the wrong type or out of its range (LIMITS: finite
+        numbers, whole numbers where the field is an int, maxima that keep the allocations in memory)."""
         mpo, dep = self.mpo, self.dep
+        fields = [(f"{section_name}.{f.name}", getattr(section, f.name), _hints(type(section))[f.name])
+                  for section_name, section in (("mpo", mpo), ("dep", dep)) for f in dataclasses.fields(section)]
+        for name, value, hint in fields:
+            _check_type(name, value, hint)
         positive = {"mpo.replay_size": mpo.replay_size, "mpo.n_step": mpo.n_step, "mpo.batch_size": mpo.batch_size,
                     "mpo.batch_iterations": mpo.batch_iterations,
                     "mpo.steps_between_batches": mpo.steps_between_batches,
@@ -128,8 +136,13 @@ class HyperParameters:
         for name, value in positive.items():
             if not value > 0:
                 raise ValueError(f"{name} must be positive, got {value}")
+        for name, value, _ in fields:
+            _check_limits(name, value, LIMITS.get(name))
         if not mpo.hidden_sizes or min(mpo.hidden_sizes) < 1:
             raise ValueError(f"mpo.hidden_sizes must be positive widths, got {mpo.hidden_sizes}")
+        if len(mpo.hidden_sizes) > MAX_HIDDEN_LAYERS or max(mpo.hidden_sizes) > MAX_HIDDEN_WIDTH:
+            raise ValueError(f"mpo.hidden_sizes: at most {MAX_HIDDEN_LAYERS} layers of at most {MAX_HIDDEN_WIDTH} "
+                             f"units, got {mpo.hidden_sizes}")
         if not 0 <= mpo.discount <= 1 or not 0 < mpo.target_coeff <= 1:
             raise ValueError("mpo.discount must lie in [0, 1] and mpo.target_coeff in (0, 1]")
         if mpo.steps_before_batches < 0 or mpo.actor_delay_steps < 0 or dep.steps_dep_only < 0 or dep.time_dist < 0:
@@ -137,6 +150,13 @@ class HyperParameters:
                              "must be >= 0")
         if mpo.max_std < mpo.min_std:
             raise ValueError("mpo.max_std must be >= mpo.min_std")
+        if mpo.init_std is not None and not mpo.min_std <= mpo.init_std <= mpo.max_std:
+            raise ValueError(f"mpo.init_std must lie in [mpo.min_std, mpo.max_std] = [{mpo.min_std:g}, "
+                             f"{mpo.max_std:g}], got {mpo.init_std}")
+        rows = mpo.batch_size * max(mpo.action_samples, mpo.critic_target_samples)
+        if rows > MAX_SAMPLE_ROWS:
+            raise ValueError(f"mpo.batch_size x mpo.action_samples (or critic_target_samples) = {rows} network "
+                             f"inputs per update; at most {MAX_SAMPLE_ROWS} fit in memory")
         if not 0 <= dep.intervention_proba <= 1:
             raise ValueError(f"dep.intervention_proba must lie in [0, 1], got {dep.intervention_proba}")
         if dep.buffer_size < dep.tau + dep.time_dist + 1:
@@ -168,26 +188,125 @@ class HyperParameters:
         if field_name not in fields:
             raise ValueError(f"unknown hyperparameter {section_name}.{field_name} (known: {', '.join(fields)})")
         current = getattr(section, field_name)
-        setattr(section, field_name, _convert(text.strip(), current, f"{section_name}.{field_name}"))
+        hint = _hints(type(section))[field_name]
+        setattr(section, field_name, _convert(text.strip(), current, f"{section_name}.{field_name}", hint))
 
 
-def _convert(text: str, current: Any, name: str) -> Any:
+def _convert(text: str, current: Any, name: str, hint: Any = None) -> Any:
+    """VALUE of `--set` as the field's type (its annotation `hint`; else the type of its current value)."""
+    shown = text if len(text) <= 40 else f"{text[:20]}…({len(text)} characters)"
+    kind = _base_type(hint) if hint is not None else type(current)
     try:
-        if isinstance(current, bool):
+        if hint is not None and _optional(hint) and text.lower() in ("none", "null"):
+            return None
+        if kind is bool:
             if text.lower() in ("1", "true", "yes", "on"):
                 return True
             if text.lower() in ("0", "false", "no", "off"):
                 return False
             raise ValueError
-        if isinstance(current, int):
-            value = float(text)  # accept 2e5
-            if value != int(value):
-                raise ValueError
-            return int(value)
-        if isinstance(current, float):
-            return float(text)
-        if isinstance(current, tuple):
-            return tuple(int(part) for part in text.split(","))
-    except ValueError:
-        raise ValueError(f"{name}={text!r}: expected a value like {current!r}") from None
+        if kind is int:
+            return _whole(text)
+        if kind is float:
+            value = float(text)
+            if not math.isfinite(value):
+                raise ValueError(f"{name}={shown!r}: expected a finite number")
+            return value
+        if kind is tuple:
+            return tuple(_whole(part) for part in text.split(","))
+    except (ValueError, OverflowError) as exc:
+        if str(exc).startswith(name):
+            raise
+        like = "a number, or none" if current is None else repr(current)
+        raise ValueError(f"{name}={shown!r}: expected a value like {like}") from None
     return text
+
+
+def _whole(text: str) -> int:
+    """A whole number (2e5 accepted), never inf or NaN; ValueError otherwise."""
+    text = text.strip()
+    if len(text) > 40:  # far beyond every limit; and int() of thousands of digits is slow
+        raise ValueError(text)
+    try:
+        return int(text)
+    except ValueError:
+        value = float(text)  # accept 2e5
+        if not math.isfinite(value) or value != int(value):
+            raise ValueError(text) from None
+        return int(value)
+
+
+# what a hyperparameter may be, beyond its type: (min, max) for numbers (None: unbounded on that side). The
+# maxima protect the machine: replay_size and the sample counts size arrays allocated at start, n_step the
+# per-env windows of the replay, dep.buffer_size DEP's sensor history; the step counts are far beyond any run
+MAX_STEPS = 10**12
+MAX_REPLAY = 10_000_000  # transitions (~10 GB for the walker's observations; the default is 1e6)
+MAX_HIDDEN_LAYERS, MAX_HIDDEN_WIDTH = 8, 4096
+MAX_SAMPLE_ROWS = 2**20  # batch_size x samples: the rows of one network pass in an update (default 256 x 20)
+LIMITS: dict[str, tuple[float | None, float | None]] = {
+    "mpo.min_std": (0, 100), "mpo.max_std": (0, 100), "mpo.init_std": (0, 100),
+    "mpo.init_mean_scale": (0, 100), "mpo.obs_std_floor": (0, None), "mpo.obs_clip": (0, None),
+    "mpo.replay_size": (1, MAX_REPLAY), "mpo.n_step": (1, 1000), "mpo.discount": (0, 1),
+    "mpo.batch_size": (1, 65_536), "mpo.batch_iterations": (1, 1_000_000),
+    "mpo.steps_between_batches": (1, MAX_STEPS), "mpo.steps_before_batches": (0, MAX_STEPS),
+    "mpo.actor_delay_steps": (0, MAX_STEPS),
+    "mpo.lr_actor": (0, 1), "mpo.lr_critic": (0, 1), "mpo.lr_dual": (0, 1), "mpo.target_coeff": (0, 1),
+    "mpo.critic_target_samples": (1, 10_000), "mpo.action_samples": (1, 10_000),
+    "mpo.epsilon": (0, None), "mpo.epsilon_penalty": (0, None), "mpo.epsilon_mean": (0, None),
+    "mpo.epsilon_std": (0, None),
+    "mpo.init_log_temperature": (-100, 100), "mpo.init_log_penalty_temperature": (-100, 100),
+    "mpo.init_log_alpha_mean": (-100, 100), "mpo.init_log_alpha_std": (-100, 100), "mpo.min_log_dual": (-100, 100),
+    "dep.kappa": (0, None), "dep.tau": (1, 100_000), "dep.time_dist": (0, 100_000), "dep.bias_rate": (0, None),
+    "dep.buffer_size": (1, 200_000), "dep.s4avg": (0, None), "dep.regularization": (0, 300),
+    "dep.intervention_proba": (0, 1), "dep.intervention_length": (1, MAX_STEPS),
+    "dep.test_episode_every": (1, MAX_STEPS), "dep.steps_dep_only": (0, MAX_STEPS),
+}
+
+
+def _check_type(name: str, value: Any, hint: Any) -> None:
+    """ValueError unless `value` is of the annotation's type: an int for an int field, a finite number for a
+    float field, true/false for a bool, a tuple of whole numbers for hidden_sizes."""
+    if value is None and _optional(hint):
+        return
+    kind = _base_type(hint)
+    if kind is bool:
+        ok = isinstance(value, bool)
+    elif kind is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif kind is float:
+        ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    elif kind is tuple:
+        ok = isinstance(value, tuple) and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+    else:
+        ok = True
+    if not ok:
+        expected = {bool: "true or false", int: "a whole number", float: "a finite number",
+                    tuple: "a list of whole numbers"}.get(kind, "a value")
+        raise ValueError(f"{name} must be {expected}, got {value!r}")
+
+
+def _check_limits(name: str, value: Any, limits: tuple | None) -> None:
+    if limits is None or value is None or isinstance(value, bool | tuple):
+        return
+    lo, hi = limits
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        if lo is not None and hi is not None:
+            bounds = f"in [{lo:g}, {hi:g}]"
+        else:
+            bounds = f">= {lo:g}" if lo is not None else f"<= {hi:g}"
+        raise ValueError(f"{name} must be {bounds}, got {value!r}")
+
+
+def _hints(cls) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _optional(hint: Any) -> bool:
+    return typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in typing.get_args(hint)
+
+
+def _base_type(hint: Any) -> Any:
+    """int, float, bool, str or tuple for the annotations the config dataclasses use."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        (hint,) = [a for a in typing.get_args(hint) if a is not type(None)]
+    return typing.get_origin(hint) or hint

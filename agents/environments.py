@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -55,6 +56,60 @@ class EnvSpec:
         if self.mode == "gym":
             return self.env_id or "?"
         return f"walker {self.mode} {self.topology} params={self.params} speed={self.speed}"
+
+
+# env_kwargs the walker's EnvSpec sets itself (EnvSpec.mode, .topology, .params, .speed)
+_SPEC_ARGUMENTS = {"mode": "mode", "topology": "topology", "params": "params", "target_speed": "speed"}
+MAX_KWARG_DEPTH = 16
+
+
+def check_spec(spec: EnvSpec) -> None:
+    """ValueError naming the first field of `spec` (a command line's, a recipe's or a checkpoint's) that no env
+    can be built from: a mode, paths and a speed of the right type, env_kwargs JSON-like with finite numbers,
+    and for the walker only the env's own arguments with values it accepts (envs/env.py check_env_arguments)."""
+    from .config import MODES
+
+    if spec.mode not in MODES:
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, got {spec.mode!r}")
+    for name in ("env_id", "topology", "params"):
+        if not isinstance(getattr(spec, name), str | None):
+            raise ValueError(f"{name} must be a string, got {getattr(spec, name)!r}")
+    if spec.mode == "gym" and not spec.env_id:
+        raise ValueError("a gym run needs an env_id")
+    speed = spec.speed
+    if not (isinstance(speed, int | float) and not isinstance(speed, bool) and math.isfinite(speed) and speed > 0):
+        raise ValueError(f"speed must be a positive number of m/s, got {speed!r}")
+    if not isinstance(spec.env_kwargs, dict):
+        raise ValueError(f"env_kwargs must be an object, got {spec.env_kwargs!r}")
+    for name, value in spec.env_kwargs.items():
+        if not isinstance(name, str) or not name.isidentifier():
+            raise ValueError(f"env_kwargs: {name!r} is not an argument name")
+        _check_plain(name, value, 0)
+    if spec.mode != "gym":
+        for name in spec.env_kwargs:
+            if name in _SPEC_ARGUMENTS:
+                raise ValueError(f"{name} is not an env kwarg here: the run's {_SPEC_ARGUMENTS[name]} sets it")
+        from reflexdsl.envs.env import check_env_arguments
+
+        check_env_arguments(spec.env_kwargs)
+
+
+def _check_plain(name: str, value: Any, depth: int) -> None:
+    """JSON-like (None, bool, int, finite float, str, lists and string-keyed objects), not too deep."""
+    if depth > MAX_KWARG_DEPTH:
+        raise ValueError(f"{name}: nested deeper than {MAX_KWARG_DEPTH} levels")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if isinstance(value, list | tuple):
+        for item in value:
+            _check_plain(name, item, depth + 1)
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise ValueError(f"{name}: keys must be strings, got {key!r}")
+            _check_plain(f"{name}[{key!r}]", item, depth + 1)
+    elif not isinstance(value, None | bool | int | float | str):
+        raise ValueError(f"{name}: {type(value).__name__} is not a JSON value")
 
 
 def make_env(spec: EnvSpec) -> gym.Env:

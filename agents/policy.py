@@ -7,6 +7,7 @@ the env built from `Policy.config` (mode, topology, params, speed).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -80,14 +81,14 @@ def resolve_checkpoint(path: str | Path) -> Path:
 def load_policy(path: str | Path) -> Policy:
     """Load the deterministic policy from a run folder (its newest checkpoint) or a checkpoint file.
 
-    Raises CheckpointError (with a message for the user) for a missing, corrupt or foreign file.
+    Raises CheckpointError (with a message for the user) for a missing, corrupt or foreign file, and for a
+    payload whose config or arrays are not what a policy of this version holds (check_policy_payload).
     """
     file = resolve_checkpoint(path)
     payload = load_checkpoint(file)
+    hparams, spec = check_policy_payload(payload, file)
+    obs_dim, act_dim = payload["obs_dim"], payload["act_dim"]
     try:
-        hparams = HyperParameters.from_dict(payload["hyperparameters"])
-        spec = EnvSpec.from_dict(payload["env"])
-        obs_dim, act_dim = int(payload["obs_dim"]), int(payload["act_dim"])
         config = hparams.mpo
         actor = GaussianActor(obs_dim, act_dim, config.hidden_sizes, config.min_std, config.max_std,
                                        config.init_mean_scale, config.init_std)
@@ -97,6 +98,98 @@ def load_policy(path: str | Path) -> Policy:
             normalizer = ObservationNormalizer(obs_dim, config.obs_std_floor, config.obs_clip)
             normalizer.load_state_dict(payload["agent"]["normalizer"])
         action_map = ActionMap.from_dict(payload["action_map"])
-    except (KeyError, TypeError, RuntimeError) as exc:
-        raise CheckpointError(f"{file} does not hold a policy this version can read: {exc}") from None
-    return Policy(actor, normalizer, action_map, spec, int(payload["counters"]["steps"]), file)
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(f"{file} does not hold a policy this version can read: {_first_line(exc)}") from None
+    return Policy(actor, normalizer, action_map, spec, payload["counters"]["steps"], file)
+
+
+MAX_DIM = 100_000  # observations or actions: far beyond any env here
+NORMALIZER_KEYS = {"std_floor", "clip", "count", "mean", "m2", "pending_count", "pending_mean", "pending_m2"}
+
+
+def check_policy_payload(payload: Any, file: Path) -> tuple[HyperParameters, EnvSpec]:
+    """(hyperparameters, env spec) of a checkpoint payload after checking every part a policy is built from:
+    the env and hyperparameter config (types and ranges, agents/config.py and environments.check_spec), the
+    dimensions, the counters, the action map, and the actor's and normalizer's arrays (tensors of finite
+    numbers; the normalizer's of the observation's length). CheckpointError (exit 1) naming the first problem."""
+    from .environments import check_spec
+
+    def bad(problem: str):
+        return CheckpointError(f"{file} does not hold a policy this version can read: {problem}",
+                               hint="a policy folder is written by `reflexdsl train`; do not edit its files")
+
+    if not isinstance(payload, dict):
+        raise bad(f"the payload is a {type(payload).__name__}, not a checkpoint")
+    missing = sorted({"env", "hyperparameters", "obs_dim", "act_dim", "action_map", "counters", "agent"}
+                     - payload.keys())
+    if missing:
+        raise bad(f"no {', '.join(missing)}")
+    dims = {}
+    for name in ("obs_dim", "act_dim"):
+        value = payload[name]
+        if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= MAX_DIM:
+            raise bad(f"{name} must be a whole number in [1, {MAX_DIM}], got {value!r}")
+        dims[name] = value
+    for name in ("env", "hyperparameters", "counters", "action_map", "agent"):
+        if not isinstance(payload[name], dict):
+            raise bad(f"{name} must be a mapping, got {type(payload[name]).__name__}")
+    try:
+        spec = EnvSpec.from_dict(payload["env"])
+        check_spec(spec)
+    except (TypeError, ValueError) as exc:
+        raise bad(f"env: {_first_line(exc)}") from None
+    try:
+        sections = payload["hyperparameters"]
+        if not all(isinstance(sections.get(k, {}), dict) for k in ("mpo", "dep")):
+            raise ValueError("mpo and dep must be mappings")
+        hparams = HyperParameters.from_dict(sections)
+        hparams.validate()
+    except (TypeError, ValueError) as exc:
+        raise bad(f"hyperparameters: {_first_line(exc)}") from None
+    steps = payload["counters"].get("steps")
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 0:
+        raise bad(f"counters.steps must be a whole number >= 0, got {steps!r}")
+    action_map = payload["action_map"]
+    if action_map.get("kind") not in ("affine", "clip"):
+        raise bad(f"action_map.kind must be affine or clip, got {action_map.get('kind')!r}")
+    for name in ("low", "high"):
+        bounds = action_map.get(name)
+        if (not isinstance(bounds, list) or len(bounds) != dims["act_dim"]
+                or not all(isinstance(b, int | float) and not isinstance(b, bool) and not math.isnan(b)
+                           for b in bounds)):
+            raise bad(f"action_map.{name} must be {dims['act_dim']} numbers")
+    agent = payload["agent"]
+    actor = agent.get("actor")
+    if not isinstance(actor, dict) or not actor:
+        raise bad("agent.actor must be the actor's weights")
+    for key, tensor in actor.items():
+        if not isinstance(tensor, torch.Tensor) or not tensor.is_floating_point() or not torch.isfinite(tensor).all():
+            raise bad(f"agent.actor.{key} must be a tensor of finite numbers")
+    mpo = hparams.mpo
+    with torch.random.fork_rng(devices=[]):  # the global RNG stays as it was (a resumed run is bit-identical)
+        reference = GaussianActor(dims["obs_dim"], dims["act_dim"], mpo.hidden_sizes, mpo.min_std, mpo.max_std)
+    shapes = {key: tuple(t.shape) for key, t in reference.state_dict().items()}
+    if {key: tuple(t.shape) for key, t in actor.items()} != shapes:
+        raise bad(f"agent.actor does not match its own config (hidden_sizes {list(mpo.hidden_sizes)}, "
+                  f"{dims['obs_dim']} observations, {dims['act_dim']} actions)")
+    if hparams.mpo.normalize_actor:
+        state = agent.get("normalizer")
+        if not isinstance(state, dict) or set(state) != NORMALIZER_KEYS:
+            raise bad(f"agent.normalizer must hold {', '.join(sorted(NORMALIZER_KEYS))}")
+        for key, value in state.items():
+            if key in ("mean", "m2", "pending_mean", "pending_m2"):
+                ok = (isinstance(value, np.ndarray) and value.shape == (dims["obs_dim"],)
+                      and value.dtype.kind == "f" and np.isfinite(value).all())
+                what = f"{dims['obs_dim']} finite numbers"
+            else:
+                ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value) \
+                    and value >= 0
+                what = "a finite number >= 0"
+            if not ok:
+                raise bad(f"agent.normalizer.{key} must be {what}")
+    return hparams, spec
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0][:300] if text else type(exc).__name__

@@ -17,10 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .config import RETIRED_MPO_OPTIONS, SCHEDULES, DEPConfig, MPOConfig
+from .config import MODES, RETIRED_MPO_OPTIONS, SCHEDULES, DEPConfig, MPOConfig
 from .environments import EnvSpec
 
-MODES = ("residual", "direct", "dep", "gym")
 VECTORIZATIONS = ("sync", "async")
 SECTIONS = ("env", "hyperparameters", "options", "versions")
 

@@ -11,7 +11,9 @@ as in the paper and depRL); the action is held over those control steps.
 
 from __future__ import annotations
 
+import difflib
 import math
+import numbers
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +56,101 @@ def compile_controller(topology, params=None, residual=None, dt: float = 0.005):
     return kernel, extra
 
 
+# limits of the env's arguments (check_env_arguments); the noise limits are `walk --noise`'s: more starts in a fall
+MAX_POSITION_NOISE, MAX_VELOCITY_NOISE = 0.5, 5.0  # rad, rad/s (std)
+MAX_FRAME_SKIP = 1000
+MAX_RENDER_SIZE = 4096  # pixels per side
+MIN_CONTROL_DT, MAX_CONTROL_DT = 1e-4, 0.1  # s (as `--dt`)
+
+
+def _real(lo=None, hi=None, *, lo_open=False, optional=False):
+    def check(name, value):
+        if value is None and optional:
+            return
+        if not isinstance(value, numbers.Real) or isinstance(value, bool) or not math.isfinite(value):
+            raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if lo is not None and (value <= lo if lo_open else value < lo):
+            raise ValueError(f"{name} must be {'>' if lo_open else '>='} {lo:g}, got {value!r}")
+        if hi is not None and value > hi:
+            raise ValueError(f"{name} must be <= {hi:g}, got {value!r}")
+    return check
+
+
+def _whole(lo, hi):
+    def check(name, value):
+        if not isinstance(value, numbers.Integral) or isinstance(value, bool | np.bool_):
+            raise ValueError(f"{name} must be a whole number, got {value!r}")
+        if not lo <= value <= hi:
+            raise ValueError(f"{name} must be a whole number in [{lo}, {hi}], got {value!r}")
+    return check
+
+
+def _flag(name, value):
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+
+
+def _mapping(value_check, what):
+    def check(name, value):
+        if value is None:
+            return
+        if not isinstance(value, dict):
+            raise ValueError(f"{name} must be an object {{name: {what}}}, got {value!r}")
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise ValueError(f"{name}: the names must be strings, got {key!r}")
+            value_check(f"{name}[{key!r}]", item)
+    return check
+
+
+def _names(name, value):
+    if value is not None and (not isinstance(value, list | tuple) or not all(isinstance(v, str) for v in value)):
+        raise ValueError(f"{name} must be a list of parameter names, got {value!r}")
+
+
+def _pushes(name, value):
+    if value is not None and (not isinstance(value, list | tuple) or not all(isinstance(p, Push) for p in value)):
+        raise ValueError(f"{name} must be a list of Push objects (from the command line: `walk`/`evaluate --push`), "
+                         f"got {value!r}")
+
+
+def _render_size(name, value):
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise ValueError(f"{name} must be (width, height), got {value!r}")
+    for v in value:
+        _whole(1, MAX_RENDER_SIZE)(name, v)
+
+
+def _render_mode(name, value):
+    if value is not None and value != "rgb_array":
+        raise ValueError(f"render_mode must be 'rgb_array' or None, got {value!r}")
+
+
+# what each argument of H0918WalkEnv may be (besides mode, topology, params, target_speed, which are checked where
+# they are read); a value outside raises ValueError naming the argument
+ARGUMENT_CHECKS = {
+    "duration_s": _real(0, lo_open=True), "control_dt": _real(MIN_CONTROL_DT, MAX_CONTROL_DT),
+    "frame_skip": _whole(1, MAX_FRAME_SKIP), "residual": _names, "reward": _mapping(_real(), "number"),
+    "position_noise": _real(0, MAX_POSITION_NOISE), "velocity_noise": _real(0, MAX_VELOCITY_NOISE),
+    "random_swap": _flag, "pushes": _pushes, "weakness": _mapping(_real(0, 2, lo_open=True), "scale in (0, 2]"),
+    "record": _flag, "render_mode": _render_mode, "render_size": _render_size,
+    "init_offsets": _mapping(_real(-math.pi, math.pi), "radians in [-pi, pi]"),
+    "pelvis_height_offset": _real(-0.5, 0.5, optional=True), "swap_legs": _flag,
+}
+
+
+def check_env_arguments(arguments: dict[str, Any]) -> None:
+    """ValueError naming the first argument of the walker env that is unknown, of the wrong type or out of its
+    range (ARGUMENT_CHECKS): e.g. an `--env-kwarg` or a policy's recorded env_kwargs, before any env is built."""
+    for name, value in arguments.items():
+        check = ARGUMENT_CHECKS.get(name)
+        if check is None:
+            close = difflib.get_close_matches(str(name), list(ARGUMENT_CHECKS), n=1)
+            known = f"did you mean {close[0]}?" if close else f"known: {', '.join(ARGUMENT_CHECKS)}"
+            raise ValueError(f"the walker env has no argument {name!r} ({known})")
+        check(name, value)
+
+
 def initial_state_from_extra(extra: dict, **overrides) -> InitialState:
     return InitialState(
         offsets=dict(extra.get("init_offsets", {})),
@@ -76,9 +173,12 @@ class H0918WalkEnv(gym.Env):
                  swap_legs: bool = False):
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
-        if not (target_speed > 0 and math.isfinite(target_speed)):
+        check_env_arguments(dict(
+            duration_s=duration_s, control_dt=control_dt, frame_skip=frame_skip, residual=residual, reward=reward,
+            position_noise=position_noise, velocity_noise=velocity_noise, random_swap=random_swap, pushes=pushes,
+            weakness=weakness, record=record, render_mode=render_mode, render_size=render_size,
+            init_offsets=init_offsets, pelvis_height_offset=pelvis_height_offset, swap_legs=swap_legs))
+        if not (isinstance(target_speed, numbers.Real) and target_speed > 0 and math.isfinite(target_speed)):
             raise ValueError(f"target speed must be a positive number of m/s, got {target_speed}")
         if duration_s <= 0 or frame_skip < 1:
             raise ValueError("duration must be > 0 s and frame_skip >= 1")

@@ -35,6 +35,9 @@ class RewardWeights:
     # k in r_v = exp(−k (v − v*)²) (s²/m²). The paper's k is 1, which makes r_v very flat: 0.1 m/s too slow
     # costs 1 % of it. A larger k is a documented training choice (docs/TRAINING.md), not the paper's reward
     speed_sharpness: float = 1.0
+    # 1: r_v = exp(−k (v − v*)²) above the target too, so overshooting the speed costs reward (a training
+    # choice; the paper's r_v is 1 at or above the target, and a policy exploring widely runs away faster)
+    speed_two_sided: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -51,9 +54,10 @@ class RewardWeights:
         return cls(**{k: float(v) for k, v in values.items()})
 
 
-def speed_reward(vx: float, target: float, sharpness: float = 1.0) -> float:
-    """r_v = exp(−k (v − v*)²) below the target, 1 at or above it (the paper: k = 1)."""
-    return 1.0 if vx >= target else math.exp(-sharpness * (vx - target) ** 2)
+def speed_reward(vx: float, target: float, sharpness: float = 1.0, two_sided: bool = False) -> float:
+    """r_v = exp(−k (v − v*)²) below the target, 1 at or above it (the paper: k = 1); with `two_sided` the
+    exponential on both sides."""
+    return 1.0 if vx >= target and not two_sided else math.exp(-sharpness * (vx - target) ** 2)
 
 
 def reward_terms(w: RewardWeights, *, vx: float, target_speed: float, contact_load: float,
@@ -63,7 +67,7 @@ def reward_terms(w: RewardWeights, *, vx: float, target_speed: float, contact_lo
     """Each term already multiplied by its signed coefficient; the reward is their sum."""
     n = excitation.shape[0]
     terms = {
-        "speed": w.speed * speed_reward(vx, target_speed, w.speed_sharpness),
+        "speed": w.speed * speed_reward(vx, target_speed, w.speed_sharpness, w.speed_two_sided > 0),
         "grf": -w.grf * max(0.0, contact_load - w.grf_threshold_bw),
         "excitation_change": -w.excitation_change * float(np.sum((excitation - prev_excitation) ** 2)) / n,
         "muscle_count": -w.muscle_count * float(np.count_nonzero(activation > w.activation_threshold)) / action_dim,

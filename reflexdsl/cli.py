@@ -66,6 +66,12 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except RuntimeError as exc:
+        if "MUJOCO_GL" not in str(exc):  # mujoco refuses to import with an unknown MUJOCO_GL
+            raise
+        print(UserError(f"{exc}", hint="unset MUJOCO_GL, or set it to egl (headless, Mesa's EGL), osmesa or glfw")
+              .render(), file=sys.stderr)
+        return 2
     return int(code or 0)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -29,6 +30,33 @@ def atomic_write(path: Path, data: bytes, mode: int | None = None) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+# what atomic_write's temporary files are called: ".NAME.XXXXXXXX.tmp" (tempfile's 8 random characters)
+_TEMPORARY = re.compile(r"^\.(?P<name>.+)\.[a-z0-9_]{8}\.tmp$")
+
+
+def remove_stale_temporaries(folder: str | os.PathLike, names: set[str] | None = None) -> list[Path]:
+    """Delete the temporary files that atomic writes killed mid-way (kill -9, power loss) left in `folder`:
+    only files named like atomic_write's, and with `names` only those of these target file names. For a
+    command to call when it starts on a folder it owns (no write of its own is running yet); returns them."""
+    folder = Path(folder)
+    removed = []
+    try:
+        entries = list(folder.iterdir())
+    except OSError:
+        return removed
+    for path in entries:
+        match = _TEMPORARY.match(path.name)
+        if match is None or (names is not None and match.group("name") not in names):
+            continue
+        try:
+            if path.is_file() and not path.is_symlink():
+                path.unlink()
+                removed.append(path)
+        except OSError:
+            pass
+    return removed
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:

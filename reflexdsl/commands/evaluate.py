@@ -58,7 +58,7 @@ def run(args) -> int:
         raise UserError(f"--episodes must be at least 1, got {args.episodes}")
     options.check_all(args, {"--episodes": options.whole(1, 100_000),
                              "--first-seed": options.whole(0, options.MAX_SEED - 100_000),
-                             "--noise": options.real(0), "--from-step": options.whole(0)})
+                             "--from-step": options.whole(0)})
     options.output_path(args.json, "--json")
     if args.first_seed is None:
         args.first_seed = EVAL_SEED_OFFSET if args.checkpoints else 0

@@ -55,6 +55,11 @@ def register(subparsers) -> None:
                         "and ±0.5 on each slot to show it changes something")
     r.add_argument("--offset", type=float, default=0.2, help="constant offset per slot (default 0.2)")
     r.add_argument("--ou-std", type=float, default=0.2, help="OU stationary std on all slots (default 0.2)")
+    r.add_argument("--noise", type=float, nargs=2, metavar=("POS", "VEL"), default=(0.01, 0.05),
+                   help="start noise: position (rad) and velocity (rad/s) std (default 0.01 0.05, as in training)")
+    r.add_argument("--probes", default="zero,offset,ou,live",
+                   help="which probes: zero (a = 0), offset (±--offset per slot), ou, live (±0.5 per slot); "
+                        "comma-separated (default all)")
     p.set_defaults(func=run)
 
 
@@ -74,6 +79,11 @@ def _check_args(args) -> None:
     for flag, value in (("--offset", args.offset), ("--ou-std", args.ou_std)):
         if not (math.isfinite(value) and 0 < value <= 1):
             raise UserError(f"{flag} must be in (0, 1] (a residual action)")
+    if not all(math.isfinite(v) and 0 <= v <= 1 for v in args.noise):
+        raise UserError("--noise values must be in [0, 1] (rad, rad/s)")
+    unknown = set(args.probes.split(",")) - {"zero", "offset", "ou", "live"}
+    if unknown:
+        raise UserError(f"--probes: unknown kind(s) {', '.join(sorted(unknown))}", hint="zero, offset, ou, live")
     if args.readiness and args.sensitivity:
         raise UserError("choose one of --sensitivity and --readiness")
     if args.readiness and args.inputs:
@@ -327,7 +337,8 @@ def _run_readiness(args, kernel, speed) -> int:
     settings = ReadinessSettings(topology=args.topology, params=args.params, speed=float(speed),
                                  starts=args.starts or 12, duration_s=args.episode or 25.0,
                                  first_seed=300 if args.first_seed is None else args.first_seed,
-                                 offset=args.offset, ou_std=args.ou_std)
+                                 offset=args.offset, ou_std=args.ou_std, position_noise=args.noise[0],
+                                 velocity_noise=args.noise[1], kinds=tuple(args.probes.split(",")))
     total = len(probes(settings, list(kernel.residual_names))) * settings.starts
     bar = tqdm(total=total, unit="episode", dynamic_ncols=True, file=sys.stderr)
     try:

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import os
+import sys
 from pathlib import Path
 
 from reflexdsl.errors import UserError
@@ -130,6 +131,12 @@ def run(args) -> int:
     config.settings.perturbation_design = "every-slot" if args.every_slot else "random"
     config.settings.resample_perturbations = not args.fixed_perturbations
     config.settings.perturbed_duration_s = args.perturbed_episode
+    from reflexdsl.fileio import remove_stale_temporaries
+
+    # temporary files of this run's own outputs that a kill -9 during a write left behind
+    for stale in remove_stale_temporaries(Path(args.out).parent, {Path(args.out).name, config.checkpoint_path.name,
+                                                                   config.log_path.name}):
+        print(f"removed {stale}, left by an interrupted write", file=sys.stderr)
     try:
         result = optimize(config, progress=not args.no_progress)
     except KeyboardInterrupt:

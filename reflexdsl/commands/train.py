@@ -21,6 +21,8 @@ import argparse
 import dataclasses
 import json
 import math
+import signal
+import sys
 from pathlib import Path
 
 from reflexdsl.agents.config import SCHEDULES, WALKER_MODES
@@ -111,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
             raise UserError("--config starts a new run; --resume continues one with its own config",
                             hint="drop one of them")
         _apply_recipe(args)
-    options.check_all(args, {"--seed": options.seed, "--speed": options.real(0, 3, lo_open=True)})
+    options.check_all(args, {"--seed": options.seed})
     if args.steps is None:
         raise UserError("--steps is required", hint="e.g. --steps 2e6, or a --config whose options give steps")
     if args.resume:
@@ -123,12 +125,26 @@ def run(args: argparse.Namespace) -> int:
             return 0
     else:
         trainer = _fresh(args, out)
-    summary = trainer.train()
+    previous = signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGTERM, _on_term)  # a `kill` saves a final checkpoint, as Ctrl-C does
+    try:
+        summary = trainer.train()
+    except KeyboardInterrupt:
+        print(f"interrupted; continue with: reflexdsl train --resume --out {out} --steps {args.steps}",
+              file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     line = f"trained to step {summary['steps']} in {summary['session']['wall_s']:.1f} s"
     if "return" in summary["last_eval"]:
         line += f"; last eval return {summary['last_eval']['return']:.2f}"
     print(f"{line}; checkpoint {out / summary['checkpoint']}")
     return 0
+
+
+def _on_term(signum, frame) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second TERM must not cut the final save short
+    raise KeyboardInterrupt
 
 
 def _apply_recipe(args) -> None:
@@ -202,10 +218,10 @@ def _fresh(args, out: Path):
 
 
 def _resume(args, out: Path):
-    from reflexdsl.agents.checkpoint import CheckpointError, list_checkpoints, load_checkpoint
-    from reflexdsl.agents.config import HyperParameters
-    from reflexdsl.agents.environments import EnvSpec
+    from reflexdsl.agents.checkpoint import CheckpointError, checkpoint_dir, list_checkpoints, load_checkpoint
+    from reflexdsl.agents.policy import check_policy_payload
     from reflexdsl.agents.trainer import RunOptions
+    from reflexdsl.fileio import remove_stale_temporaries
 
     if not out.is_dir():
         raise UserError(f"--resume: no run folder {out}", hint="start it without --resume first")
@@ -213,27 +229,38 @@ def _resume(args, out: Path):
     if not found:
         raise UserError(f"--resume: no checkpoint in {out / 'checkpoints'}",
                         hint="the run never reached its first checkpoint; start a new --out")
+    for folder in (out, checkpoint_dir(out)):  # what a kill -9 during a checkpoint write left behind
+        for stale in remove_stale_temporaries(folder):
+            print(f"removed {stale}, left by an interrupted write", file=sys.stderr)
     step, path = found[-1]
+    hint = f"delete it to resume from {found[-2][1].name}" if len(found) > 1 else "no older checkpoint exists"
     try:
         payload = load_checkpoint(path)
+        hparams, spec = check_policy_payload(payload, path)
+        saved = payload.get("options")
+        if not isinstance(saved, dict):
+            raise CheckpointError(f"{path} holds no run options")
+        options = RunOptions(**saved)
     except CheckpointError as exc:
-        hint = f"delete it to resume from {found[-2][1].name}" if len(found) > 1 else "no older checkpoint exists"
         raise UserError(str(exc), hint=hint, exit_code=1) from None
-    spec = EnvSpec.from_dict(payload["env"])
-    hparams = HyperParameters.from_dict(payload["hyperparameters"])
-    saved = payload["options"]
-    _check_unchanged(args, spec, saved)
+    except TypeError as exc:
+        raise UserError(f"{path}: its run options are not this version's: {exc}", hint=hint, exit_code=1) from None
+    _check_unchanged(args, spec, options.to_dict())
     if args.steps <= payload["counters"]["steps"]:
         print(f"{out} is already at step {payload['counters']['steps']} >= --steps {args.steps}; nothing to do")
         return None
-    options = RunOptions(**saved)
     options.steps = args.steps
     for name in RESUMABLE_OPTIONS:
         value = getattr(args, name)
         if value is not None:
             setattr(options, name, value)
     trainer = _make_trainer(out, spec, hparams, options)
-    trainer.restore(payload)
+    try:
+        trainer.restore(payload)
+    except (KeyError, TypeError, ValueError, RuntimeError, IndexError, AttributeError) as exc:
+        trainer.close()
+        reason = str(exc).splitlines()[0][:300] if str(exc) else type(exc).__name__
+        raise UserError(f"{path}: the training state does not load: {reason}", hint=hint, exit_code=1) from None
     print(f"resuming {out} from {path.name} (step {step})")
     return trainer
 
@@ -241,12 +268,13 @@ def _resume(args, out: Path):
 def _warm_start_source(given: str):
     """(checkpoint path, payload) of --init-from; a missing or corrupt file is a CheckpointError (exit 1)."""
     from reflexdsl.agents.checkpoint import load_checkpoint
-    from reflexdsl.agents.policy import resolve_checkpoint
+    from reflexdsl.agents.policy import check_policy_payload, resolve_checkpoint
 
     path = resolve_checkpoint(given)
     payload = load_checkpoint(path)
     if not isinstance(payload, dict) or not {"env", "agent", "obs_dim", "act_dim", "action_map", "counters"} <= payload.keys():
         raise UserError(f"--init-from {given}: {path} is not a training checkpoint", exit_code=1)
+    check_policy_payload(payload, path)  # a forged config or arrays: CheckpointError, exit 1
     return path, payload
 
 
@@ -302,10 +330,14 @@ def _env_kwargs(items: list[str]) -> dict:
         name, sep, text = item.partition("=")
         if not sep or not name.strip().isidentifier():
             raise UserError(f"--env-kwarg {item}: expected NAME=VALUE, e.g. position_noise=0.05")
+        if len(text) > 10_000:
+            raise UserError(f"--env-kwarg {name.strip()}: the value is {len(text)} characters long (at most 10000)")
         try:
             kwargs[name.strip()] = json.loads(text)
         except json.JSONDecodeError:
             kwargs[name.strip()] = text  # a bare string
+        except RecursionError:
+            raise UserError(f"--env-kwarg {name.strip()}: the value is nested too deeply") from None
     return kwargs
 
 
@@ -323,10 +355,11 @@ def _make_trainer(out: Path, spec, hparams, options):
     message before any worker process starts or any file is written."""
     import gymnasium as gym
 
-    from reflexdsl.agents.environments import make_env
+    from reflexdsl.agents.environments import check_spec, make_env
     from reflexdsl.agents.trainer import Trainer
 
     try:
+        check_spec(spec)  # a bad --env-kwarg, or a recipe's env, before any env is built
         probe = make_env(spec)
         try:
             probe.reset(seed=options.seed)
@@ -345,7 +378,8 @@ def _apply_overrides(hparams, overrides: list[str]) -> None:
         try:
             hparams.override(assignment)
         except ValueError as exc:
-            raise UserError(f"--set {assignment}: {exc}", hint="names are the fields of agents/config.py") from None
+            shown = assignment if len(assignment) <= 80 else f"{assignment[:60]}…"
+            raise UserError(f"--set {shown}: {exc}", hint="names are the fields of agents/config.py") from None
     try:
         hparams.validate()
     except ValueError as exc:

@@ -33,6 +33,7 @@ class ReadinessSettings:
     ou_std: float = 0.2
     ou_tau_s: float = 0.5
     live_offset: float = 0.5
+    kinds: tuple[str, ...] = ("zero", "offset", "ou", "live")
 
 
 @dataclass
@@ -106,14 +107,18 @@ def _run(job):
 
 
 def probes(settings: ReadinessSettings, slot_names: list[str]) -> list[Probe]:
-    out = [Probe("a = 0", "zero")]
-    for i, name in enumerate(slot_names):
-        for sign in (1.0, -1.0):
-            out.append(Probe(f"{name} = {sign * settings.offset:+g}", "offset", i, sign * settings.offset))
-    out.append(Probe(f"OU std {settings.ou_std:g}, τ {settings.ou_tau_s:g} s, all slots", "ou", -1, settings.ou_std))
-    for i, name in enumerate(slot_names):
-        for sign in (1.0, -1.0):
-            out.append(Probe(f"{name} = {sign * settings.live_offset:+g}", "live", i, sign * settings.live_offset))
+    out = [Probe("a = 0", "zero")]  # always first: the other probes are compared with it
+    if "offset" in settings.kinds:
+        for i, name in enumerate(slot_names):
+            for sign in (1.0, -1.0):
+                out.append(Probe(f"{name} = {sign * settings.offset:+g}", "offset", i, sign * settings.offset))
+    if "ou" in settings.kinds:
+        out.append(Probe(f"OU std {settings.ou_std:g}, τ {settings.ou_tau_s:g} s, all slots", "ou", -1,
+                         settings.ou_std))
+    if "live" in settings.kinds:
+        for i, name in enumerate(slot_names):
+            for sign in (1.0, -1.0):
+                out.append(Probe(f"{name} = {sign * settings.live_offset:+g}", "live", i, sign * settings.live_offset))
     return out
 
 

@@ -184,7 +184,14 @@ def load_protocol(path: str | Path) -> Protocol:
         raise UserError(f"{path}: no such protocol file", hint="see protocols/quick.toml", exit_code=1)
     if path.suffix != ".toml":
         raise UserError(f"{path}: a protocol file is TOML (.toml)", exit_code=1)
-    return parse_protocol(path.read_text(), str(path))
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not UTF-8 text (byte {exc.start})", hint="a protocol file is TOML in UTF-8",
+                        exit_code=1) from None
+    except OSError as exc:
+        raise UserError(f"{path}: cannot be read ({exc.strerror})", exit_code=1) from None
+    return parse_protocol(text, str(path))
 
 
 def parse_protocol(text: str, source: str = "<protocol>") -> Protocol:

@@ -453,3 +453,10 @@ def test_speed_reward_is_the_papers_below_target_and_one_above(vx, target, k):
     assert speed_reward(vx, target) == (1.0 if vx >= target else pytest.approx(math.exp(-((vx - target) ** 2))))
     sharp = speed_reward(vx, target, k)
     assert sharp == (1.0 if vx >= target else pytest.approx(math.exp(-k * (vx - target) ** 2)))
+    assert speed_reward(vx, target, k, two_sided=True) == pytest.approx(math.exp(-k * (vx - target) ** 2))
+
+
+def test_two_sided_speed_term_is_a_training_option_that_charges_overshoot():
+    assert RewardWeights().speed_two_sided == 0.0  # the paper's reward by default
+    w = RewardWeights.from_mapping({"speed_sharpness": 4, "speed_two_sided": 1})
+    assert w.speed_two_sided == 1.0 and speed_reward(1.3, 1.2, 4, True) == pytest.approx(math.exp(-0.04))

@@ -12,7 +12,7 @@ from reflexdsl.lang.backend.activity import active_share, sensor_rows, slot_term
 
 RS2 = "topologies/h0918_rs2.reflex"
 GH2010 = "topologies/h0918_gh2010.reflex"
-RS2_12 = "topologies/h0918_rs2.speed1.2.params.json"
+RS2_12 = "topologies/h0918_rs2.speed1.2.v1.params.json"  # its a1 is silent
 
 
 def _random_record(kernel, steps, rng):

@@ -9,7 +9,7 @@ from reflexdsl.cli import main
 
 RS2 = "topologies/h0918_rs2.reflex"
 GH2010 = "topologies/h0918_gh2010.reflex"
-RS2_12 = "topologies/h0918_rs2.speed1.2.params.json"
+RS2_12 = "topologies/h0918_rs2.speed1.2.v1.params.json"  # its a1 is silent
 GH_12 = "topologies/h0918_gh2010.speed1.2.params.json"
 
 

@@ -18,7 +18,7 @@ from reflexdsl.optimize.objective import (
 )
 
 TOPOLOGY = "topologies/h0918_rs2.reflex"
-PARAMS = "topologies/h0918_rs2.speed1.2.params.json"
+PARAMS = "topologies/h0918_rs2.speed1.2.v1.params.json"  # a1 silent, a2 fragile
 
 
 def _with_slots(text: str, slots: dict[str, str]) -> str:

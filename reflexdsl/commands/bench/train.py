@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from reflexdsl.agents.config import WALKER_MODES
 from reflexdsl.bench import train as bench
 from reflexdsl.errors import UserError
 from reflexdsl.resources import DEFAULT_TOPOLOGY
@@ -32,7 +33,7 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser("train", help="training throughput: env steps/s and sim vs update time",
                                    description=bench.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     target = parser.add_mutually_exclusive_group()
-    target.add_argument("--mode", choices=("residual", "direct", "dep"), help="the walker")
+    target.add_argument("--mode", choices=WALKER_MODES, help="the walker")
     target.add_argument("--env-id", default=None, metavar="ID",
                         help="a Gymnasium env (default Pendulum-v1; Humanoid-v5 is a walker-priced proxy)")
     parser.add_argument("--topology", default=str(DEFAULT_TOPOLOGY), metavar="T")

@@ -1,0 +1,395 @@
+"""Hostile inputs around training (issue 16, second part): `train --set` / `--env-kwarg` values, forged policy
+folders, SIGTERM and stale temporary files, MUJOCO_GL, and byte-mutated recordings and protocol files. Each ends
+with a message and exit 1 or 2 (no traceback, nothing written), or works. docs/RELIABILITY.md states the limits.
+
+CI-sized; `make fuzz` runs the property tests with REFLEXDSL_FUZZ_EXAMPLES examples each."""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from reflexdsl.agents.config import DEPConfig, MPOConfig
+from reflexdsl.cli import main
+
+EXAMPLES = int(os.environ.get("REFLEXDSL_FUZZ_EXAMPLES", "25"))
+FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
+REPO = Path(__file__).resolve().parents[1]
+RS2 = str(REPO / "topologies" / "h0918_rs2.reflex")
+POLICY = REPO / "policies" / "residual_h0918_rs2_speed1.2" / "policy.ckpt"
+REFLEXDSL = str(Path(sys.executable).with_name("reflexdsl"))
+
+
+def run_cli(argv):
+    """(exit code, stdout, stderr) of the CLI in this process, asserting no traceback."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(argv)
+        except SystemExit as exc:
+            code = exc.code
+    assert "Traceback" not in err.getvalue()
+    return code, out.getvalue(), err.getvalue()
+
+
+# ---- train --set: every hyperparameter a finite number of its type, within its range ---------------------
+
+@pytest.mark.parametrize("assignment, message", [
+    ("mpo.batch_size=inf", "mpo.batch_size"), ("mpo.batch_size=nan", "mpo.batch_size"),
+    ("mpo.batch_size=1e309", "mpo.batch_size"), ("mpo.batch_size=2.5", "mpo.batch_size"),
+    ("mpo.batch_size=" + "9" * 5000, "mpo.batch_size"), ("mpo.lr_actor=inf", "finite"),
+    ("mpo.lr_actor=nan", "finite"), ("mpo.lr_actor=-1e-3", "mpo.lr_actor"), ("mpo.epsilon_mean=-1", "mpo.epsilon_mean"),
+    ("mpo.replay_size=1e12", "1e+07"), ("mpo.n_step=1e9", "mpo.n_step must be in [1, 1000]"),
+    ("mpo.hidden_sizes=100000,100000", "mpo.hidden_sizes"), ("mpo.hidden_sizes=", "mpo.hidden_sizes"),
+    ("mpo.action_samples=1e6", "mpo.action_samples"), ("mpo.batch_size=60000", "fit in memory"),
+    ("mpo.discount=2", "mpo.discount"), ("mpo.init_std=abc", "mpo.init_std"), ("mpo.init_std=5", "mpo.init_std"),
+    ("mpo.init_std=0", "mpo.init_std"), ("dep.tau=inf", "dep.tau"), ("dep.buffer_size=1e9", "dep.buffer_size"),
+    ("dep.regularization=400", "dep.regularization"), ("mpo.normalize_actor=maybe", "mpo.normalize_actor"),
+])
+def test_bad_set_values_are_usage_errors(tmp_path, assignment, message):
+    t0 = time.perf_counter()
+    code, _, err = run_cli(["train", "--env-id", "Pendulum-v1", "--steps", "10", "--set", assignment,
+                            "--out", str(tmp_path / "run")])
+    assert code == 2 and message in err, err
+    assert len(err) < 2000 and time.perf_counter() - t0 < 10
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("mode", ["gym", "direct", "dep", "residual"])
+def test_init_std_can_be_set_in_every_mode(mode):
+    from reflexdsl.agents.config import HyperParameters
+
+    hparams = HyperParameters.for_mode(mode)
+    hparams.override("mpo.init_std=0.1")
+    hparams.validate()
+    assert hparams.mpo.init_std == 0.1 and isinstance(hparams.mpo.init_std, float)
+    hparams.override("mpo.init_std=none")
+    assert hparams.mpo.init_std is None
+
+
+def test_init_std_trains_in_direct_mode(tmp_path):
+    code, _, err = run_cli(["train", "--mode", "direct", "--topology", RS2, "--steps", "2", "--envs", "1",
+                            "--eval-every", "0", "--no-tensorboard", "--set", "mpo.init_std=0.1",
+                            "--set", "mpo.replay_size=1000", "--out", str(tmp_path / "run")])
+    assert code == 0, err
+
+
+def test_the_defaults_and_the_shipped_config_are_valid(repo_root):
+    import json
+
+    from reflexdsl.agents.config import HyperParameters
+
+    for mode in ("residual", "direct", "dep", "gym"):
+        HyperParameters.for_mode(mode).validate()
+    doc = json.loads((repo_root / "policies/residual_h0918_rs2_speed1.2/config.json").read_text())
+    HyperParameters.from_dict(doc["hyperparameters"]).validate()
+
+
+SET_TEXT = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr), st.integers().map(str),
+                     st.text(max_size=12), st.sampled_from(["1e12", "1e9", "-1", "0", "none", "true", "32,32", ""]))
+
+
+@given(name=st.sampled_from(sorted({f"mpo.{f}" for f in MPOConfig.__dataclass_fields__}
+                                    | {f"dep.{f}" for f in DEPConfig.__dataclass_fields__})), text=SET_TEXT)
+@FUZZ
+def test_fuzz_set_values_are_valid_or_a_value_error(name, text):
+    from reflexdsl.agents.config import LIMITS, HyperParameters
+
+    hparams = HyperParameters.for_mode("residual")
+    try:
+        hparams.override(f"{name}={text}")
+        hparams.validate()
+    except ValueError as exc:
+        assert name in str(exc) or "mpo." in str(exc) or "dep." in str(exc)
+        return
+    section, field = name.split(".")
+    value = getattr(getattr(hparams, section), field)
+    if isinstance(value, float):
+        assert math.isfinite(value)
+    if name in LIMITS and isinstance(value, int | float) and not isinstance(value, bool):
+        lo, hi = LIMITS[name]
+        assert (lo is None or value >= lo) and (hi is None or value <= hi)
+
+
+# ---- train --env-kwarg: the walker's own arguments, with values it can use --------------------------------
+
+@pytest.mark.parametrize("kwarg, message", [
+    ("weakness=5", "weakness must be an object"), ('weakness={"soleus_r": -1}', "weakness['soleus_r'] must be > 0"),
+    ('weakness={"soleus_r": 1e308}', "<= 2"), ("g=abc", "no argument 'g'"), ("position_noise=1e308", "<= 0.5"),
+    ("position_noise=NaN", "finite"), ("velocity_noise=-1", ">= 0"), ("duration_s=Infinity", "finite"),
+    ("duration_s=1e400", "finite"), ("duration_s=0", "> 0"), ("frame_skip=1.5", "whole number"),
+    ("frame_skip=0", "whole number in [1, 1000]"), ("frame_skip=true", "whole number"),
+    ('reward={"grf": NaN}', "finite"), ('reward={"grf": "x"}', "finite number"), ("random_swap=1", "true or false"),
+    ('pushes=[{"force_N": 100}]', "Push objects"), ('init_offsets={"knee_angle_r": 9}', "<= 3.14"),
+    ("pelvis_height_offset=1e308", "<= 0.5"), ("render_size=[100000, 1]", "render_size"),
+    ("target_speed=2", "sets it"), ("control_dt=1e-12", "control_dt"),
+    ("residual=5", "residual"), ("swap_legs=[" + "[" * 50 + "]" * 51, "nested"),
+])
+def test_bad_env_kwargs_are_usage_errors(tmp_path, kwarg, message):
+    t0 = time.perf_counter()
+    code, _, err = run_cli(["train", "--mode", "residual", "--topology", RS2, "--steps", "10", "--env-kwarg", kwarg,
+                            "--out", str(tmp_path / "run")])
+    assert code == 2 and message in err and "check the --env-kwarg values" in err, err
+    assert time.perf_counter() - t0 < 10 and not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("value, message", [("[" * 5000, "nested too deeply"), ("[" * 100_000, "characters long"),
+                                            ("1e400", "finite"), ("[NaN]", "finite")])
+def test_deep_long_or_non_finite_env_kwarg_json_is_a_message(tmp_path, value, message):
+    code, _, err = run_cli(["train", "--env-id", "Pendulum-v1", "--steps", "10", "--env-kwarg", "g=" + value,
+                            "--out", str(tmp_path / "run")])
+    assert code == 2 and message in err, err
+
+
+JSON = st.recursive(st.one_of(st.none(), st.booleans(), st.integers(), st.floats(), st.text(max_size=6)),
+                    lambda inner: st.one_of(st.lists(inner, max_size=3),
+                                            st.dictionaries(st.text(max_size=8), inner, max_size=3)), max_leaves=8)
+
+
+@given(kwargs=st.dictionaries(st.sampled_from(["weakness", "reward", "position_noise", "velocity_noise", "duration_s",
+                                               "frame_skip", "random_swap", "init_offsets", "pelvis_height_offset",
+                                               "render_size", "residual", "control_dt", "g"]), JSON, max_size=3))
+@FUZZ
+def test_fuzz_env_kwargs_are_checked_or_valid(kwargs):
+    from reflexdsl.agents.environments import EnvSpec, check_spec
+
+    try:
+        check_spec(EnvSpec(mode="residual", topology=RS2, env_kwargs=kwargs))
+    except ValueError as exc:
+        assert str(exc)
+
+
+# ---- forged policy folders: walk --policy, evaluate, train --init-from -------------------------------------
+
+@pytest.fixture(scope="module")
+def shipped_payload():
+    from reflexdsl.agents.checkpoint import load_checkpoint
+
+    return load_checkpoint(POLICY)
+
+
+def _forge(payload, path, change):
+    from reflexdsl.agents.checkpoint import save_checkpoint
+
+    forged = copy.deepcopy(payload)
+    change(forged)
+    save_checkpoint(path, forged)  # with a valid checksum: only the content is wrong
+    return path
+
+
+def _set(*keys, value):
+    def change(p):
+        for key in keys[:-1]:
+            p = p[key]
+        p[keys[-1]] = value
+    return change
+
+
+def _drop(*keys):
+    def change(p):
+        for key in keys[:-1]:
+            p = p[key]
+        del p[keys[-1]]
+    return change
+
+
+FORGERIES = {
+    "hidden_sizes string": _set("hyperparameters", "mpo", "hidden_sizes", value="x"),
+    "hidden_sizes int": _set("hyperparameters", "mpo", "hidden_sizes", value=5),
+    "min_std string": _set("hyperparameters", "mpo", "min_std", value="a"),
+    "init_std nan": _set("hyperparameters", "mpo", "init_std", value=math.nan),
+    "obs_clip null": _set("hyperparameters", "mpo", "obs_clip", value=None),
+    "normalize_actor int": _set("hyperparameters", "mpo", "normalize_actor", value=3),
+    "unknown field": _set("hyperparameters", "mpo", "nope", value=1),
+    "mpo a list": _set("hyperparameters", "mpo", value=[1]),
+    "no counters": _drop("counters"),
+    "steps a string": _set("counters", "steps", value="5"),
+    "obs_dim zero": _set("obs_dim", value=0),
+    "obs_dim string": _set("obs_dim", value="x"),
+    "act_dim wrong": _set("act_dim", value=7),
+    "actor weight shape": lambda p: p["agent"]["actor"].update(
+        {k: torch.zeros(3, 3) for k in list(p["agent"]["actor"])[:1]}),
+    "actor weight nan": lambda p: p["agent"]["actor"].update(
+        {k: torch.full_like(v, math.nan) for k, v in list(p["agent"]["actor"].items())[:1]}),
+    "actor weight a list": lambda p: p["agent"]["actor"].update({k: [1.0] for k in list(p["agent"]["actor"])[:1]}),
+    "no actor": _drop("agent", "actor"),
+    "normalizer mean shape": _set("agent", "normalizer", "mean", value=np.zeros(3)),
+    "normalizer count string": _set("agent", "normalizer", "count", value="x"),
+    "normalizer missing": _drop("agent", "normalizer"),
+    "action_map kind": _set("action_map", "kind", value="rotate"),
+    "action_map low length": _set("action_map", "low", value=[0.0]),
+    "env mode": _set("env", "mode", value="nope"),
+    "env speed nan": _set("env", "speed", value=math.nan),
+    "env speed string": _set("env", "speed", value="fast"),
+    "env extra key": _set("env", "colour", value="red"),
+    "env kwargs noise string": _set("env", "env_kwargs", "position_noise", value="x"),
+    "env kwargs weakness": _set("env", "env_kwargs", "weakness", value=5),
+    "payload a list": lambda p: (p.clear(), p.update({"list": [1, 2]})),
+}
+
+
+@pytest.mark.parametrize("forgery", sorted(FORGERIES))
+def test_a_forged_policy_is_a_message_everywhere(shipped_payload, tmp_path, forgery, monkeypatch):
+    monkeypatch.chdir(REPO)
+    path = _forge(shipped_payload, tmp_path / "forged.ckpt", FORGERIES[forgery])
+    for argv in (["walk", RS2, "--policy", str(path), "--duration", "0.05"],
+                 ["evaluate", str(path), "--episodes", "1", "--duration", "0.05"],
+                 ["train", "--mode", "residual", "--topology", RS2, "--steps", "10", "--init-from", str(path),
+                  "--out", str(tmp_path / "run")]):
+        code, _, err = run_cli(argv)
+        assert code == 1 and err.strip(), (argv, err)
+    assert not (tmp_path / "run").exists()
+
+
+@given(data=st.data())
+@FUZZ
+def test_fuzz_forged_policy_config_loads_or_is_refused(shipped_payload, tmp_path_factory, data):
+    """Any leaf of the recorded env or hyperparameters replaced by any JSON value: load_policy works or raises
+    CheckpointError, nothing else."""
+    from reflexdsl.agents.checkpoint import CheckpointError
+    from reflexdsl.agents.policy import load_policy
+
+    section = data.draw(st.sampled_from(["env", "hyperparameters.mpo", "hyperparameters.dep", "counters"]))
+    target = shipped_payload
+    for key in section.split("."):
+        target = target[key]
+    field = data.draw(st.sampled_from(sorted(target)))
+    value = data.draw(JSON)
+    keys = [*section.split("."), field]
+    path = _forge(shipped_payload, tmp_path_factory.mktemp("forged") / "p.ckpt", _set(*keys, value=value))
+    try:
+        load_policy(path)
+    except CheckpointError as exc:
+        assert str(exc)
+
+
+# ---- SIGTERM and stale temporary files ---------------------------------------------------------------------
+
+QUICK = ["--env-id", "Pendulum-v1", "--eval-episodes", "1", "--no-tensorboard", "--eval-every", "0",
+         "--set", "mpo.hidden_sizes=32,32", "--set", "mpo.batch_size=32", "--set", "mpo.steps_before_batches=100",
+         "--set", "mpo.steps_between_batches=50", "--set", "mpo.batch_iterations=2"]
+
+
+def test_sigterm_saves_a_checkpoint_and_resume_removes_stale_temporaries(tmp_path):
+    from reflexdsl.agents.checkpoint import list_checkpoints, load_checkpoint
+
+    run = tmp_path / "run"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    child = subprocess.Popen([REFLEXDSL, "train", *QUICK, "--steps", "1000000", "--checkpoint-every", "300",
+                              "--out", str(run)], stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 120
+    while not list_checkpoints(run) and child.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    child.send_signal(signal.SIGTERM)
+    _, err = child.communicate(timeout=60)
+    assert child.returncode == 130, err
+    assert "Traceback" not in err and "interrupted at step" in err and "--resume" in err
+    step, last = list_checkpoints(run)[-1]
+    assert f"interrupted at step {step}" in err and load_checkpoint(last)["counters"]["steps"] == step
+    stale = [run / "checkpoints" / f".step_{step + 5:012d}.ckpt.abcd1234.tmp", run / ".best.ckpt.x_y_z_12.tmp"]
+    for path in stale:
+        path.write_bytes(b"half a checkpoint")
+    keep = run / "checkpoints" / "notes.tmp"
+    keep.write_text("not ours")
+    done = subprocess.run([REFLEXDSL, "train", "--steps", str(step + 100), "--resume", "--out", str(run)],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert not any(p.exists() for p in stale) and keep.exists() and "left by an interrupted write" in done.stderr
+
+
+def test_remove_stale_temporaries_only_touches_atomic_write_leftovers(tmp_path):
+    from reflexdsl.fileio import remove_stale_temporaries, write_text_atomic
+
+    ours = [tmp_path / ".a.json.abcdefgh.tmp", tmp_path / ".b.ckpt.npz.1234_678.tmp"]
+    others = [tmp_path / "a.tmp", tmp_path / ".a.json.tmp", tmp_path / "a.json", tmp_path / ".a.json.ABCDEFGH.tmp"]
+    for path in ours + others:
+        path.write_text("x")
+    assert sorted(remove_stale_temporaries(tmp_path, {"b.ckpt.npz"})) == [ours[1]]
+    assert sorted(remove_stale_temporaries(tmp_path)) == [ours[0]]
+    assert all(p.exists() for p in others)
+    write_text_atomic(tmp_path / "c.json", "{}")
+    assert remove_stale_temporaries(tmp_path) == [] and remove_stale_temporaries(tmp_path / "missing") == []
+
+
+# ---- MUJOCO_GL ---------------------------------------------------------------------------------------------
+
+def test_an_unknown_mujoco_gl_is_a_message(tmp_path):
+    env = {**os.environ, "MUJOCO_GL": "bogus"}
+    done = subprocess.run([REFLEXDSL, "walk", RS2, "--duration", "0.05", "--video", str(tmp_path / "v.mp4")],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert done.returncode == 2 and "MUJOCO_GL" in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "v.mp4").exists()
+
+
+# ---- byte-mutated recordings (analyze) and protocol files ---------------------------------------------------
+
+def mutate(data: bytes, draw) -> bytes:
+    ops = draw(st.lists(st.tuples(st.sampled_from(["flip", "cut", "dup", "insert"]),
+                                  st.integers(0, max(0, len(data) - 1)), st.binary(max_size=4)), max_size=4))
+    for op, at, extra in ops:
+        at = min(at, max(0, len(data) - 1))
+        if op == "flip" and data:
+            data = data[:at] + bytes([data[at] ^ 0x55]) + data[at + 1:]
+        elif op == "cut":
+            data = data[:at]
+        elif op == "dup":
+            data = data[:at] + data[at:at + 40] + data[at:]
+        else:
+            data = data[:at] + extra + data[at:]
+    return data
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    from reflexdsl.analysis.synthetic import synthetic_gait
+
+    folder = tmp_path_factory.mktemp("rec")
+    gait = synthetic_gait(speed_m_s=1.2, name="g")
+    return {"sto": gait.save(folder / "g.sto").read_bytes(), "npz": gait.save(folder / "g.npz").read_bytes()}
+
+
+@pytest.mark.parametrize("kind", ["sto", "npz"])
+@given(data=st.data())
+@FUZZ
+def test_fuzz_mutated_recordings_give_a_message_or_an_analysis(kind, data, recordings, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("mut")
+    path = folder / f"m.{kind}"
+    blob = mutate(recordings[kind], data.draw)
+    path.write_bytes(blob)
+    out = folder / "analysis"
+    t0 = time.perf_counter()
+    code, _, err = run_cli(["analyze", str(path), "--no-figures", "--out", str(out)])
+    assert code in (0, 1, 2) and time.perf_counter() - t0 < 30
+    if code != 0:
+        assert err.strip() and path.read_bytes() == blob
+        assert not out.exists() or not any(out.iterdir())
+
+
+@given(data=st.data())
+@FUZZ
+def test_fuzz_mutated_protocol_files_give_a_message_or_a_plan(data, tmp_path_factory, monkeypatch):
+    monkeypatch.chdir(REPO)
+    folder = tmp_path_factory.mktemp("proto")
+    path = folder / "p.toml"
+    blob = mutate((REPO / "protocols" / "quick.toml").read_bytes(), data.draw)
+    path.write_bytes(blob)
+    t0 = time.perf_counter()
+    code, _, err = run_cli(["protocol", str(path), "--plan", "--out", str(folder / "out")])
+    assert code in (0, 1, 2) and time.perf_counter() - t0 < 30
+    assert not (folder / "out").exists() and path.read_bytes() == blob
+    if code != 0:
+        assert err.strip()
