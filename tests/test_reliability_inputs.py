@@ -393,3 +393,12 @@ def test_fuzz_mutated_protocol_files_give_a_message_or_a_plan(data, tmp_path_fac
     assert not (folder / "out").exists() and path.read_bytes() == blob
     if code != 0:
         assert err.strip()
+
+
+def test_a_fresh_run_folder_holding_only_a_killed_config_write_is_reused(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / ".config.json.abcd1234.tmp").write_text("{")
+    code, _, err = run_cli(["train", *QUICK, "--steps", "10", "--out", str(run)])
+    assert code == 0, err
+    assert (run / "config.json").is_file() and not list(run.glob(".*.tmp"))

@@ -68,7 +68,7 @@ def trial(run: Path, delay: float | None) -> dict:
             time.sleep(0.01)
     else:  # kill while a checkpoint (or best.ckpt) is being written: poll for its temporary file
         while child.poll() is None and time.monotonic() - start < 300:
-            if any(run.glob("checkpoints/.*.tmp")) or any(run.glob(".*.tmp")):
+            if any(run.glob("checkpoints/.*.tmp")):
                 break
             time.sleep(0.0005)
     finished = child.poll() is not None
@@ -110,16 +110,18 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=5)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--work", default="/tmp/kill9")
+    parser.add_argument("--only-write", action="store_true", help="only the kill during a checkpoint write")
     args = parser.parse_args()
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     rng = random.Random(args.seed)
     t0 = time.monotonic()
-    full = trial(work / "full", delay=1e9)  # never killed: how long a run takes
-    duration = full["delay_s"]
+    duration = 0.0 if args.only_write else trial(work / "full", delay=1e9)["delay_s"]  # how long a run takes
     trials = [trial(work / f"kill{i}", delay=rng.uniform(0.2, 1.0) * duration) for i in range(args.trials)]
     trials.append(trial(work / "kill_during_write", delay=None))
-    report = {"full_run_s": duration, "trials": trials, "identical": identical(work),
+    if args.only_write:
+        trials = trials[-1:]
+    report = {"full_run_s": duration, "trials": trials, "identical": None if args.only_write else identical(work),
               "wall_s": round(time.monotonic() - t0, 1)}
     print(json.dumps(report, indent=1))
 

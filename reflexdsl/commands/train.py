@@ -27,6 +27,7 @@ from pathlib import Path
 
 from reflexdsl.agents.config import SCHEDULES, WALKER_MODES
 from reflexdsl.errors import UserError
+from reflexdsl.fileio import _TEMPORARY
 from reflexdsl.resources import DEFAULT_TOPOLOGY
 
 from . import options
@@ -176,6 +177,10 @@ def _fresh(args, out: Path):
     from reflexdsl.agents.config import HyperParameters
     from reflexdsl.agents.trainer import RunOptions, write_run_config
 
+    if out.is_dir() and all(_TEMPORARY.match(p.name) for p in out.iterdir()):
+        from reflexdsl.fileio import remove_stale_temporaries
+
+        remove_stale_temporaries(out)  # a run killed while writing its config.json left only its temporary
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise UserError(f"run folder {out} already exists and is not empty",
                         hint="add --resume to continue it, or choose a new --out")
