@@ -235,13 +235,7 @@ def _report_activity(args, kernel, inputs: dict, meta: dict) -> int:
     text_md = markdown(terms, slots, title)
     text_json = as_json(terms, slots, {"topology": args.topology, "params": args.params, **meta})
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        from reflexdsl.fileio import write_text_atomic
-
-        write_text_atomic(out / "pathways.md", text_md)
-        write_text_atomic(out / "pathways.json", text_json)
-        heat_map(terms, out / "pathways.png", title)
+        _write_report(args.out, "pathways", text_md, text_json, lambda path: heat_map(terms, path, title))
     print(text_json if args.json else text_md, end="")
     if not slots:
         print("note: the topology has no residual slots", file=sys.stderr)
@@ -250,15 +244,37 @@ def _report_activity(args, kernel, inputs: dict, meta: dict) -> int:
               file=sys.stderr)
     for line in warnings(terms, slots):
         print(f"warning: {line}", file=sys.stderr)
-    if args.out:
-        print(f"wrote {args.out}/pathways.md, pathways.json, pathways.png", file=sys.stderr)
     return 0
+
+
+def _write_report(out: str, stem: str, text_md: str, text_json: str, figure=None) -> None:
+    """DIR/STEM.md, DIR/STEM.json and, when `figure(path)` is given, DIR/STEM.png."""
+    from reflexdsl.fileio import write_text_atomic
+
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(folder / f"{stem}.md", text_md)
+    write_text_atomic(folder / f"{stem}.json", text_json)
+    names = [f"{stem}.md", f"{stem}.json"]
+    if figure is not None:
+        figure(folder / f"{stem}.png")
+        names.append(f"{stem}.png")
+    print(f"wrote {out}/{', '.join(names)}", file=sys.stderr)
+
+
+def _with_progress(total: int, unit: str, work):
+    """`work(progress)` with a progress bar on stderr that `progress()` advances by one."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit=unit, dynamic_ncols=True, file=sys.stderr)
+    try:
+        return work(lambda: bar.update(1))
+    finally:
+        bar.close()
 
 
 def _run_sensitivity(args, kernel, speed) -> int:
     import os
-
-    from tqdm import tqdm
 
     from reflexdsl.optimize.sensitivity import (
         SensitivitySettings,
@@ -288,26 +304,17 @@ def _run_sensitivity(args, kernel, speed) -> int:
                                    first_seed=0 if args.first_seed is None else args.first_seed - 1)
     workers = args.workers or os.cpu_count() or 1
     total = 1 + 2 * (len(names) if names is not None else len(kernel.param_names))
-    bar = tqdm(total=total, unit="run", dynamic_ncols=True, file=sys.stderr)
-    try:
-        nominal, effects = sensitivity(settings, names, workers=workers, progress=lambda: bar.update(1))
-    finally:
-        bar.close()
+    nominal, effects = _with_progress(total, "run", lambda progress: sensitivity(settings, names, workers=workers,
+                                                                                progress=progress))
     slots = dict(zip(kernel.residual_params, kernel.residual_names, strict=True))
     suggested = suggest_slots(effects, args.suggest_residual) if args.suggest_residual else []
     text_md = effects_markdown(nominal, effects, settings, slots, suggested)
     payload = effects_json(nominal, effects, settings, suggested)
     payload["slots"] = slots
     if args.out:
-        from reflexdsl.fileio import write_text_atomic
-
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(out / "sensitivity.md", text_md)
-        write_text_atomic(out / "sensitivity.json", json.dumps(payload, indent=1) + "\n")
-        effects_figure(effects, out / "sensitivity.png", f"{Path(args.topology).stem} at {speed} m/s, ±{args.step:g}",
-                       slots)
-        print(f"wrote {args.out}/sensitivity.md, sensitivity.json, sensitivity.png", file=sys.stderr)
+        title = f"{Path(args.topology).stem} at {speed} m/s, ±{args.step:g}"
+        _write_report(args.out, "sensitivity", text_md, json.dumps(payload, indent=1) + "\n",
+                      lambda path: effects_figure(effects, path, title, slots))
     print(json.dumps(payload, indent=1) if args.json else text_md, end="" if not args.json else "\n")
     if args.suggest_residual:
         chosen = ", ".join(e.name for e in suggested) or "none"
@@ -318,9 +325,6 @@ def _run_sensitivity(args, kernel, speed) -> int:
 def _run_readiness(args, kernel, speed) -> int:
     import os
 
-    from tqdm import tqdm
-
-    from reflexdsl.fileio import write_text_atomic
     from reflexdsl.optimize.readiness import (
         ReadinessSettings,
         probes,
@@ -340,19 +344,12 @@ def _run_readiness(args, kernel, speed) -> int:
                                  offset=args.offset, ou_std=args.ou_std, position_noise=args.noise[0],
                                  velocity_noise=args.noise[1], kinds=tuple(args.probes.split(",")))
     total = len(probes(settings, list(kernel.residual_names))) * settings.starts
-    bar = tqdm(total=total, unit="episode", dynamic_ncols=True, file=sys.stderr)
-    try:
-        slot_names, results = readiness(settings, workers=args.workers or os.cpu_count() or 1,
-                                        progress=lambda: bar.update(1))
-    finally:
-        bar.close()
+    workers = args.workers or os.cpu_count() or 1
+    slot_names, results = _with_progress(total, "episode", lambda progress: readiness(settings, workers=workers,
+                                                                                       progress=progress))
     text_md = readiness_markdown(settings, slot_names, results)
     payload = readiness_json(settings, slot_names, results)
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(out / "readiness.md", text_md)
-        write_text_atomic(out / "readiness.json", json.dumps(payload, indent=1) + "\n")
-        print(f"wrote {args.out}/readiness.md, readiness.json", file=sys.stderr)
+        _write_report(args.out, "readiness", text_md, json.dumps(payload, indent=1) + "\n")
     print(json.dumps(payload, indent=1) if args.json else text_md, end="\n" if args.json else "")
     return 0

@@ -12,11 +12,11 @@ with a = 0 on those starts.
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
-import os
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+
+from .pool import run_jobs
 
 
 @dataclass
@@ -54,7 +54,6 @@ class ProbeResult:
     fall_times_s: list[float] = field(default_factory=list)
 
 
-_worker = None
 
 
 class _Runner:
@@ -96,14 +95,6 @@ class _Runner:
                 "time_s": run["length"] * self.step_s}
 
 
-def _init(settings):
-    global _worker
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    _worker = _Runner(settings)
-
-
-def _run(job):
-    return _worker(job)
 
 
 def probes(settings: ReadinessSettings, slot_names: list[str]) -> list[Probe]:
@@ -129,21 +120,7 @@ def readiness(settings: ReadinessSettings, workers: int = 1, progress=None) -> t
     slot_names = list(kernel.residual_names)
     todo = probes(settings, slot_names)
     jobs = [(p, settings.first_seed + e) for p in todo for e in range(settings.starts)]
-    if workers <= 1:
-        runner = _Runner(settings)
-        outcomes = []
-        for job in jobs:
-            outcomes.append(runner(job))
-            if progress:
-                progress()
-    else:
-        context = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with context.Pool(workers, initializer=_init, initargs=(settings,)) as pool:
-            outcomes = []
-            for outcome in pool.imap(_run, jobs, chunksize=1):
-                outcomes.append(outcome)
-                if progress:
-                    progress()
+    outcomes = run_jobs(_Runner, settings, jobs, workers, progress)
     results = []
     for i, p in enumerate(todo):
         runs = outcomes[i * settings.starts:(i + 1) * settings.starts]

@@ -14,13 +14,13 @@ distinct pathways.
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
-import os
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from reflexdsl.errors import UserError
+
+from .pool import run_jobs
 
 
 @dataclass
@@ -48,7 +48,6 @@ class Outcome:
     score_grf: float | None
 
 
-_worker = None
 
 
 class _Runner:
@@ -97,14 +96,6 @@ class _Runner:
             score_avg=scores[0], score_grf=scores[1])
 
 
-def _init(settings: SensitivitySettings) -> None:
-    global _worker
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    _worker = _Runner(settings)
-
-
-def _run(job):
-    return _worker(job)
 
 
 @dataclass
@@ -129,22 +120,8 @@ def sensitivity(settings: SensitivitySettings, names: list[str] | None = None, w
     unknown = [n for n in names if n not in all_names]
     if unknown:
         raise UserError(f"unknown parameter(s): {', '.join(unknown)}", hint="`reflexdsl params TOPOLOGY` lists them")
-    runner = _Runner(settings) if workers <= 1 else None
     jobs = [(None, 1.0)] + [(n, 1.0 + sign * settings.step) for n in names for sign in (-1.0, 1.0)]
-    if runner is not None:
-        results = []
-        for job in jobs:
-            results.append(runner(job))
-            if progress:
-                progress()
-    else:
-        context = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with context.Pool(workers, initializer=_init, initargs=(settings,)) as pool:
-            results = []
-            for outcome in pool.imap(_run, jobs, chunksize=1):
-                results.append(outcome)
-                if progress:
-                    progress()
+    results = run_jobs(_Runner, settings, jobs, workers, progress)
     nominal = results[0]
     effects = []
     for k, name in enumerate(names):
