@@ -84,7 +84,9 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     try:
         return _from_torch(torch.load(io.BytesIO(data), weights_only=True))
     except Exception as exc:  # the checksum matched, so this is a writer bug or a foreign file
-        raise CheckpointError(f"{path}: checksum is fine but the payload does not load: {exc}") from None
+        lines = str(exc).strip().splitlines()  # some unpickling errors have no text ("", "3"): name the kind too
+        raise CheckpointError(f"{path}: checksum is fine but the payload does not load: {type(exc).__name__}"
+                              + (f": {lines[0][:300]}" if lines else "")) from None
 
 
 def prune_checkpoints(run_dir: Path, keep: int) -> None:

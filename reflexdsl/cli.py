@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from reflexdsl.errors import UserError
@@ -50,7 +51,16 @@ def _version() -> str:
     return f"reflexdsl {__version__}"
 
 
+def headless_gl_default() -> None:
+    """On Linux with no display, MuJoCo's default GL (GLFW) cannot open a context, and in a rendering process
+    pool it aborts the interpreter; Mesa's EGL renders headless. An explicit MUJOCO_GL is left alone."""
+    display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    if sys.platform.startswith("linux") and not os.environ.get("MUJOCO_GL") and not display:
+        os.environ["MUJOCO_GL"] = "egl"
+
+
 def main(argv: list[str] | None = None) -> int:
+    headless_gl_default()  # before anything imports mujoco
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import hashlib
 import io
 import math
 import os
@@ -15,12 +16,13 @@ import signal
 import subprocess
 import sys
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from reflexdsl.agents.config import DEPConfig, MPOConfig
@@ -30,7 +32,7 @@ EXAMPLES = int(os.environ.get("REFLEXDSL_FUZZ_EXAMPLES", "25"))
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
 REPO = Path(__file__).resolve().parents[1]
 RS2 = str(REPO / "topologies" / "h0918_rs2.reflex")
-POLICY = REPO / "policies" / "residual_h0918_rs2_speed1.2" / "policy.ckpt"
+POLICY = REPO / "policies" / "residual_h0918_rs2_speed1.2_v1" / "policy.ckpt"
 REFLEXDSL = str(Path(sys.executable).with_name("reflexdsl"))
 
 
@@ -95,7 +97,7 @@ def test_the_defaults_and_the_shipped_config_are_valid(repo_root):
 
     for mode in ("residual", "direct", "dep", "gym"):
         HyperParameters.for_mode(mode).validate()
-    doc = json.loads((repo_root / "policies/residual_h0918_rs2_speed1.2/config.json").read_text())
+    doc = json.loads((repo_root / "policies/residual_h0918_rs2_speed1.2_v1/config.json").read_text())
     HyperParameters.from_dict(doc["hyperparameters"]).validate()
 
 
@@ -402,3 +404,120 @@ def test_a_fresh_run_folder_holding_only_a_killed_config_write_is_reused(tmp_pat
     code, _, err = run_cli(["train", *QUICK, "--steps", "10", "--out", str(run)])
     assert code == 0, err
     assert (run / "config.json").is_file() and not list(run.glob(".*.tmp"))
+
+
+# ---- byte-mutated trainer checkpoints past the checksum -------------------------------------------------------
+# The payload of a real checkpoint (the shipped policy) has bytes flipped, set, cut, duplicated or inserted —
+# anywhere, in the pickle of the tree (data.pkl), in a member's zip header or in the zip directory — and the
+# sha256 header is re-written, so the checksum passes and only the loader's own checks stand between the bytes and
+# the user. Loading (load_checkpoint, check_policy_payload, load_policy) and `walk --policy FILE` must work or
+# end with a CheckpointError / exit 1 and a message: never a traceback, never a hang (an alarm bounds each example).
+
+LIMIT_S = 60  # one example: load, checks and a 0.1 s walk take well under a second
+
+
+@contextlib.contextmanager
+def bounded(seconds: int):
+    """Fail (instead of hanging) when the block runs longer than `seconds`."""
+    def on_alarm(signum, frame):
+        raise AssertionError(f"still running after {seconds} s: a hang")
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+@pytest.fixture(scope="module")
+def shipped_bytes():
+    """(header magic, payload bytes, regions worth aiming at) of the shipped checkpoint."""
+    from reflexdsl.agents.checkpoint import MAGIC
+
+    raw = POLICY.read_bytes()
+    payload = raw[raw.index(b"\n", len(MAGIC)) + 1:]
+    archive = zipfile.ZipFile(io.BytesIO(payload))
+    infos = archive.infolist()
+    pickle_info = next(i for i in infos if i.filename.endswith("data.pkl"))
+    directory = archive.start_dir  # the central directory and its end record
+    regions = {
+        "anywhere": (0, len(payload)),
+        "data.pkl": (pickle_info.header_offset, pickle_info.header_offset + 100 + pickle_info.compress_size),
+        "member headers": [(i.header_offset, i.header_offset + 100) for i in infos],
+        "zip directory": (directory, len(payload)),
+    }
+    return MAGIC, payload, regions
+
+
+def mutate_payload(payload: bytes, regions: dict, draw) -> bytes:
+    """Up to 4 flips / cuts / duplications / insertions, each aimed at one region of the payload."""
+    data = payload
+    for _ in range(draw(st.integers(1, 4))):
+        region = draw(st.sampled_from(sorted(regions)))
+        span = regions[region]
+        if isinstance(span, list):
+            span = draw(st.sampled_from(span))
+        lo, hi = span[0], max(span[0] + 1, min(span[1], len(data)))
+        at = min(draw(st.integers(lo, hi - 1)), max(0, len(data) - 1))
+        op = draw(st.sampled_from(["flip", "flip", "set", "cut", "dup", "insert"]))
+        if op == "flip" and data:
+            data = data[:at] + bytes([data[at] ^ (1 << draw(st.integers(0, 7)))]) + data[at + 1:]
+        elif op == "set" and data:
+            data = data[:at] + bytes([draw(st.integers(0, 255))]) + data[at + 1:]
+        elif op == "cut":
+            data = data[:at] + data[at + draw(st.integers(1, 64)):] if draw(st.booleans()) else data[:at]
+        elif op == "dup":
+            data = data[:at] + data[at:at + draw(st.integers(1, 64))] + data[at:]
+        else:
+            data = data[:at] + draw(st.binary(min_size=1, max_size=8)) + data[at:]
+    return data
+
+
+def with_valid_checksum(magic: bytes, data: bytes) -> bytes:
+    return magic + b"sha256 " + hashlib.sha256(data).hexdigest().encode() + b"\n" + data
+
+
+def test_the_unmutated_payload_loads(shipped_bytes, tmp_path):
+    from reflexdsl.agents.policy import load_policy
+
+    magic, payload, _ = shipped_bytes
+    path = tmp_path / "p.ckpt"
+    path.write_bytes(with_valid_checksum(magic, payload))
+    assert load_policy(path).step > 0
+
+
+@given(data=st.data())
+@FUZZ
+def test_fuzz_mutated_checkpoint_payload_loads_or_is_a_message(shipped_bytes, tmp_path_factory, data):
+    from reflexdsl.agents.checkpoint import CheckpointError, load_checkpoint
+    from reflexdsl.agents.policy import check_policy_payload, load_policy
+
+    magic, payload, regions = shipped_bytes
+    path = tmp_path_factory.mktemp("mutated") / "p.ckpt"
+    path.write_bytes(with_valid_checksum(magic, mutate_payload(payload, regions, data.draw)))
+    t0 = time.perf_counter()
+    with bounded(LIMIT_S):
+        try:
+            check_policy_payload(load_checkpoint(path), path)
+            load_policy(path)
+            loads = True
+        except CheckpointError as exc:
+            assert "checksum does not match" not in str(exc) and not str(exc).rstrip().endswith(":"), str(exc)
+            loads = False
+        out, err = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main(["walk", "--policy", str(path), "--duration", "0.1"])
+            except SystemExit as exc:
+                code = exc.code
+    message = err.getvalue()
+    event(f"loads {loads}, walk exit {code}")  # shown by pytest --hypothesis-show-statistics
+    assert "Traceback" not in message, message
+    if loads:
+        assert code in (0, 1), message  # 1: e.g. weights that load but walk into a non-finite state
+    else:
+        assert code == 1, message
+    if code != 0:
+        assert message.strip()
+    assert time.perf_counter() - t0 < LIMIT_S

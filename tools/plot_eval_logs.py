@@ -5,7 +5,7 @@
 
 Each file is an `eval.csv` written by `reflexdsl train` (columns step, return, length, fell, survival_s, speed,
 reward/...). The label of a line is the file name up to its first dot, without a `residual12_` prefix.
-Behind the stage-2 figure of docs/RESULTS.md §2.
+Behind the stage-2 figure of docs/NOTES-2026.md (the 2026-12-13 and 2026-12-14 training entries).
 """
 
 from __future__ import annotations

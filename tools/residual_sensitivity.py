@@ -4,7 +4,7 @@
 
 Each row runs the residual env with a fixed action a (p = p0·(1 + λ·a) for the whole episode) from the
 starts seeds FIRST..FIRST+N-1 (training-like noise and a random stance leg by default) and prints the falls
-and the mean return. Behind docs/RESULTS.md §2.
+and the mean return. Behind docs/NOTES-2026.md (the 2026-12-13 and 2026-12-14 training entries).
 """
 
 from __future__ import annotations

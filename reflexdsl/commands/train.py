@@ -6,8 +6,8 @@
     reflexdsl train --steps 4000000 --resume --out runs/residual      # continue a run to 4e6 steps
     reflexdsl train --mode residual ... --init-from runs/residual --out runs/tuned   # fine-tune a trained policy
     reflexdsl train --config runs/residual/config.json --seed 2 --out runs/residual_seed2  # a recorded recipe again
-    reflexdsl train --config policies/residual_h0918_rs2_speed1.2/config.json \
-        --init-from policies/residual_h0918_rs2_speed1.2/stage1.ckpt --out runs/ft6_again   # the shipped stage 2
+    reflexdsl train --config policies/residual_h0918_rs2_speed1.2_v1/config.json \
+        --init-from policies/residual_h0918_rs2_speed1.2_v1/stage1.ckpt --out runs/ft6_again   # the shipped stage 2
 
 A --config FILE is a run's config.json (or any part of one); a flag given on the command line overrides the
 file's value, --env-kwarg adds to its env_kwargs, --set to its hyperparameters.

@@ -75,7 +75,7 @@ def test_the_shipped_policy_folder_loads_and_walks(capsys):
     """policies/residual_h0918_rs2_speed1.2 (a folder holding policy.ckpt) is accepted wherever a run folder is."""
     from reflexdsl.agents import load_policy
 
-    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2"
+    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2_v1"
     policy = load_policy(shipped)
     assert policy.mode == "residual" and policy.act_dim == 4 and policy.source.name == "policy.ckpt"
     assert main(["walk", TOPOLOGY, "--params", PARAMS, "--duration", "1", "--policy", str(shipped)]) == 0
@@ -84,7 +84,7 @@ def test_the_shipped_policy_folder_loads_and_walks(capsys):
 
 def test_the_shipped_policy_reproduces_its_recorded_nominal_start_result(tmp_path, capsys):
     """The 25 s walk from the nominal initial state, recorded in the shipped summary.json, comes out the same."""
-    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2"
+    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2_v1"
     recorded = json.loads((shipped / "summary.json").read_text())
     recorded = next(v for k, v in recorded.items() if k.startswith("test_results"))["nominal_start"]
     out = tmp_path / "nominal.json"
