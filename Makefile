@@ -22,6 +22,7 @@ demo: $(STAMP)
 	MUJOCO_GL=egl $(BIN)/reflexdsl walk topologies/h0918_rs2.reflex --params topologies/h0918_rs2.speed1.2.params.json \
 	  --speed 1.2 --duration 25 --sto out/demo/walk.sto --video out/demo/walk.mp4 --analyze out/demo/analysis
 	$(BIN)/reflexdsl evaluate policies/residual_h0918_rs2_speed1.2 --episodes 3
+	MUJOCO_GL=egl $(BIN)/reflexdsl protocol protocols/quick.toml --out out/demo/quick --no-progress
 
 test: $(STAMP)
 	$(BIN)/ruff check reflexdsl envs agents tests examples
