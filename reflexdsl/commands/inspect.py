@@ -101,9 +101,8 @@ def _check_args(args) -> None:
             raise UserError(f"{flag} {path}: kernel inputs are an {suffix} file")
     if args.inputs and not Path(args.inputs).is_file():
         raise UserError(f"--inputs {args.inputs}: no such file", exit_code=1)
-    for flag, path in (("--save-inputs", args.save_inputs),):
-        if path and not Path(path).resolve().parent.is_dir():
-            raise UserError(f"{flag} {path}: the folder does not exist")
+    if args.save_inputs and not Path(args.save_inputs).resolve().parent.is_dir():
+        raise UserError(f"--save-inputs {args.save_inputs}: the folder does not exist")
     if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
         raise UserError(f"--out {args.out}: exists and is not a folder")
 

@@ -16,6 +16,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from reflexdsl.lang.backend.activity import active_share, sensor_rows, slot_terms, trace_terms
+
 INIT_OFFSET_COORDINATES = ("pelvis_tilt", "hip_flexion_r", "knee_angle_r", "ankle_angle_r",
                            "hip_flexion_l", "knee_angle_l", "ankle_angle_l")
 PELVIS_HEIGHT = "pelvis_height_offset"
@@ -101,21 +103,26 @@ class SearchSpace:
         return x[:k], offsets, float(x[k + 7])
 
 
-def initial_states(settings: EpisodeSettings, offsets: dict[str, float], pelvis_height_offset: float):
-    """The nominal initial state and `n − 1` seeded perturbations (identical for every candidate)."""
+def _noisy_start(rng: np.random.Generator, settings: EpisodeSettings, offsets: dict[str, float],
+                 pelvis_height_offset: float):
+    """The nominal start with seeded position offsets N(0, position_noise) and velocity offsets N(0, velocity_noise)."""
     from reflexdsl.envs.model import COORDINATES
     from reflexdsl.envs.walker import InitialState
 
-    states = [InitialState(dict(offsets), pelvis_height_offset)]
-    rng = np.random.default_rng(settings.noise_seed)
-    for _ in range(settings.n_initial_states - 1):
-        perturbed = dict(offsets)
-        for c in INIT_OFFSET_COORDINATES:
-            perturbed[c] = perturbed.get(c, 0.0) + float(rng.normal(0.0, settings.position_noise))
-        velocity = dict(zip(COORDINATES, rng.normal(0.0, settings.velocity_noise, 9), strict=True))
-        states.append(InitialState(perturbed, pelvis_height_offset, velocity_offsets=velocity))
-    return states
+    perturbed = dict(offsets)
+    for c in INIT_OFFSET_COORDINATES:
+        perturbed[c] = perturbed.get(c, 0.0) + float(rng.normal(0.0, settings.position_noise))
+    velocity = dict(zip(COORDINATES, rng.normal(0.0, settings.velocity_noise, 9), strict=True))
+    return InitialState(perturbed, pelvis_height_offset, velocity_offsets=velocity)
 
+
+def initial_states(settings: EpisodeSettings, offsets: dict[str, float], pelvis_height_offset: float):
+    """The nominal initial state and `n − 1` seeded perturbations (identical for every candidate)."""
+    from reflexdsl.envs.walker import InitialState
+
+    rng = np.random.default_rng(settings.noise_seed)
+    return [InitialState(dict(offsets), pelvis_height_offset)] + [
+        _noisy_start(rng, settings, offsets, pelvis_height_offset) for _ in range(settings.n_initial_states - 1)]
 
 @dataclass
 class SlotPerturbation:
@@ -144,9 +151,6 @@ class SlotPerturbation:
 def perturbed_episodes(settings: EpisodeSettings, offsets: dict[str, float], pelvis_height_offset: float,
                        n_slots: int, generation: int):
     """The generation's `perturbed_states` (initial state, slot perturbation) pairs, the same for every candidate."""
-    from reflexdsl.envs.model import COORDINATES
-    from reflexdsl.envs.walker import InitialState
-
     kinds = [k for k, on in (("offset", settings.slot_offset > 0), ("ou", settings.slot_ou_std > 0)) if on]
     if not kinds or n_slots == 0:
         return []
@@ -160,11 +164,7 @@ def perturbed_episodes(settings: EpisodeSettings, offsets: dict[str, float], pel
     out = []
     for k in range(n):
         rng = np.random.default_rng([settings.noise_seed, generation, k])
-        perturbed = dict(offsets)
-        for c in INIT_OFFSET_COORDINATES:
-            perturbed[c] = perturbed.get(c, 0.0) + float(rng.normal(0.0, settings.position_noise))
-        velocity = dict(zip(COORDINATES, rng.normal(0.0, settings.velocity_noise, 9), strict=True))
-        init = InitialState(perturbed, pelvis_height_offset, velocity_offsets=velocity)
+        init = _noisy_start(rng, settings, offsets, pelvis_height_offset)
         if every_slot:
             kind = "offset" if settings.slot_offset > 0 and k < 2 * n_slots else "ou"
         else:
@@ -274,8 +274,6 @@ def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPertu
 def slot_silence(kernel, sensors, phases, actions, min_share: float) -> float:
     """Σ over slots of how far the share of group time in which the slot's terms are active falls short of
     `min_share` (0 when every slot is alive)."""
-    from reflexdsl.lang.backend.activity import active_share, sensor_rows, slot_terms, trace_terms
-
     plan = kernel.plan
     trace = trace_terms(plan, kernel.params, sensor_rows(plan, sensors), phases, actions)
     return float(sum(max(0.0, min_share - active_share(trace, cols)) for cols in slot_terms(plan)))

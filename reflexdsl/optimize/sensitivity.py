@@ -6,9 +6,8 @@ Every parameter (or a named subset) is scaled by (1 ± step) and the reflex walk
 spread over a process pool, one env per worker.
 
 `suggest_slots` proposes residual slots by a stated rule: a slot must be survivable (every start walks the
-whole episode at both ±step), its effect must be large (return and speed change), smooth (the + and − sides
-move the speed in opposite directions, so a policy's action has a sign), and the chosen slots must sit on
-distinct pathways.
+whole episode at both ±step), its effect must be signed (the + and − sides differ in speed or return, so the sign
+of an action means something), the largest effect first, and the chosen slots must sit on distinct pathways.
 """
 
 from __future__ import annotations
@@ -152,17 +151,15 @@ def pathway_of(name: str) -> str:
 
 def suggest_slots(effects: list[ParameterEffect], k: int, exclude_prefixes: tuple[str, ...] = ("gait.",)) -> list[
         ParameterEffect]:
-    """Up to k slots: survivable, with the + and − sides on opposite sides of the nominal speed or return
-    (a signed, smooth effect), the largest `effect` first, at most one per pathway."""
+    """Up to k slots: survivable, with the + and − sides differing in speed or return (a signed effect), the
+    largest `effect` first, at most one per pathway."""
     chosen: list[ParameterEffect] = []
     used: set[str] = set()
     for e in effects:
-        if e.name.startswith(exclude_prefixes) or not e.survivable or e.effect <= 0:
+        # effect > 0 means the two sides differ in return or speed, i.e. the effect is signed
+        if e.name.startswith(exclude_prefixes) or not e.survivable or not (0 < e.effect < math.inf):
             continue
-        if not math.isfinite(e.effect):
-            continue
-        signed = (e.plus.mean_speed - e.minus.mean_speed) != 0 or (e.plus.mean_return - e.minus.mean_return) != 0
-        if not signed or pathway_of(e.name) in used:
+        if pathway_of(e.name) in used:
             continue
         chosen.append(e)
         used.add(pathway_of(e.name))
