@@ -98,6 +98,10 @@ def test_sensitivity_end_to_end(tmp_path, capsys):
         assert e["minus"]["starts"] == 2 and np.isfinite(e["effect"])
     assert payload["slots"]["all.soleus.KF"] == "a3"
     assert len(payload["suggested"]) <= 1
+    by_name = {e["name"]: e for e in payload["effects"]}
+    eligible = [e["name"] for e in payload["effects"] if e["survivable"] and e["effect"] > 0]
+    assert payload["suggested"] == eligible[:1]  # the rule: survivable, largest effect first
+    assert all(by_name[n]["survivable"] for n in payload["suggested"])
     assert (out / "sensitivity.png").stat().st_size > 5_000
     assert "suggested residual slots:" in capsys.readouterr().err
 
