@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from hypothesis import strategies as st
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -38,3 +39,26 @@ def fails(capsys):
         return err
 
     return check
+
+
+def _mutate(data: bytes, draw) -> bytes:
+    ops = draw(st.lists(st.tuples(st.sampled_from(["flip", "cut", "dup", "insert"]),
+                                  st.integers(0, max(0, len(data) - 1)), st.binary(max_size=4)), max_size=4))
+    for op, at, extra in ops:
+        at = min(at, max(0, len(data) - 1))
+        if op == "flip" and data:
+            data = data[:at] + bytes([data[at] ^ 0x55]) + data[at + 1:]
+        elif op == "cut":
+            data = data[:at]
+        elif op == "dup":
+            data = data[:at] + data[at:at + 40] + data[at:]
+        else:
+            data = data[:at] + extra + data[at:]
+    return data
+
+
+@pytest.fixture(scope="session")
+def mutate():
+    """`mutate(data, draw)`: up to four byte-level edits (flip, cut, duplicate, insert) drawn with Hypothesis's
+    `draw` (from `st.data()`), for the fuzz tests that feed damaged files to the CLI."""
+    return _mutate

@@ -316,26 +316,10 @@ def test_import_scone_of_deep_nesting_and_two_controllers(tmp_path, capsys):
 
 # ---- byte-level mutation of every text file kind --------------------------------------------------------
 
-def mutate(data: bytes, draw) -> bytes:
-    ops = draw(st.lists(st.tuples(st.sampled_from(["flip", "cut", "dup", "insert"]),
-                                  st.integers(0, max(0, len(data) - 1)), st.binary(max_size=4)), max_size=4))
-    for op, at, extra in ops:
-        at = min(at, max(0, len(data) - 1))
-        if op == "flip" and data:
-            data = data[:at] + bytes([data[at] ^ 0x55]) + data[at + 1:]
-        elif op == "cut":
-            data = data[:at]
-        elif op == "dup":
-            data = data[:at] + data[at:at + 40] + data[at:]
-        else:
-            data = data[:at] + extra + data[at:]
-    return data
-
-
 @pytest.mark.parametrize("kind", ["reflex", "params", "scone"])
 @given(data=st.data())
 @FUZZ
-def test_mutated_files_give_a_message_or_work(kind, data, repo_root, tmp_path_factory):
+def test_mutated_files_give_a_message_or_work(kind, data, repo_root, tmp_path_factory, mutate):
     import contextlib
     import io
 

@@ -339,22 +339,6 @@ def test_an_unknown_mujoco_gl_is_a_message(tmp_path):
 
 # ---- byte-mutated recordings (analyze) and protocol files ---------------------------------------------------
 
-def mutate(data: bytes, draw) -> bytes:
-    ops = draw(st.lists(st.tuples(st.sampled_from(["flip", "cut", "dup", "insert"]),
-                                  st.integers(0, max(0, len(data) - 1)), st.binary(max_size=4)), max_size=4))
-    for op, at, extra in ops:
-        at = min(at, max(0, len(data) - 1))
-        if op == "flip" and data:
-            data = data[:at] + bytes([data[at] ^ 0x55]) + data[at + 1:]
-        elif op == "cut":
-            data = data[:at]
-        elif op == "dup":
-            data = data[:at] + data[at:at + 40] + data[at:]
-        else:
-            data = data[:at] + extra + data[at:]
-    return data
-
-
 @pytest.fixture(scope="module")
 def recordings(tmp_path_factory):
     from reflexdsl.analysis.synthetic import synthetic_gait
@@ -367,7 +351,7 @@ def recordings(tmp_path_factory):
 @pytest.mark.parametrize("kind", ["sto", "npz"])
 @given(data=st.data())
 @FUZZ
-def test_fuzz_mutated_recordings_give_a_message_or_an_analysis(kind, data, recordings, tmp_path_factory):
+def test_fuzz_mutated_recordings_give_a_message_or_an_analysis(kind, data, recordings, tmp_path_factory, mutate):
     folder = tmp_path_factory.mktemp("mut")
     path = folder / f"m.{kind}"
     blob = mutate(recordings[kind], data.draw)
@@ -383,7 +367,7 @@ def test_fuzz_mutated_recordings_give_a_message_or_an_analysis(kind, data, recor
 
 @given(data=st.data())
 @FUZZ
-def test_fuzz_mutated_protocol_files_give_a_message_or_a_plan(data, tmp_path_factory, monkeypatch):
+def test_fuzz_mutated_protocol_files_give_a_message_or_a_plan(data, tmp_path_factory, monkeypatch, mutate):
     monkeypatch.chdir(REPO)
     folder = tmp_path_factory.mktemp("proto")
     path = folder / "p.toml"

@@ -18,8 +18,8 @@ from reflexdsl.analysis.gait import BAND_CHANNEL, analyse
 from reflexdsl.errors import UserError
 
 from .episodes import Cache
+from .groups import FigureEntry, Group, _experiment_groups, _nominal_condition
 from .paper import level_key, paper_results, paper_speeds, speed_key
-from .report import FigureEntry, Group, _experiment_groups, _nominal_condition
 from .spec import METHOD_NAMES, METHOD_ORDER
 
 DPI = 130
@@ -302,6 +302,16 @@ def fig12(plan, groups, out: Path) -> FigureEntry:
 
 
 # ------------------------------------------------------------------ rendered figures (Figs. 9, 13, videos)
+def _frame_panel(ax, row: int, col: int, title: str, label: str, title_size: int) -> None:
+    """A filmstrip panel: no ticks, the column's title on the top row, the controller's label on the left."""
+    ax.set_xticks([])
+    ax.set_yticks([])
+    if row == 0:
+        ax.set_title(title, fontsize=title_size)
+    if col == 0:
+        ax.set_ylabel(label, fontsize=7)
+
+
 def fig9(plan, nominal, analyses, out: Path) -> FigureEntry:
     from .render import TrajectoryRenderer, crop_aspect
 
@@ -324,12 +334,7 @@ def fig9(plan, nominal, analyses, out: Path) -> FigureEntry:
                 t = cycle.start_s + pct / 100 * (cycle.end_s - cycle.start_s)
                 ax = axes[r, c]
                 ax.imshow(renderer.frame(traj, t, crop=True))
-                ax.set_xticks([])
-                ax.set_yticks([])
-                if r == 0:
-                    ax.set_title(f"{pct}%", fontsize=8)
-                if c == 0:
-                    ax.set_ylabel(g.label, fontsize=7)
+                _frame_panel(ax, r, c, f"{pct}%", g.label, title_size=8)
     name = "figures/fig09_snapshots.png"
     _save(fig, out / name)
     return FigureEntry(title, name, f"Frames at 0/25/50/75/100 % of one analysed {cycle.side} gait cycle (heel strike "
@@ -360,18 +365,13 @@ def fig13(plan, groups, out: Path) -> FigureEntry:
             traj = cache.trajectory(result["key"])
             for c, t in enumerate(times):
                 ax = axes[r, c]
-                ax.set_xticks([])
-                ax.set_yticks([])
+                _frame_panel(ax, r, c, f"{t:g} s", g.label, title_size=7)
                 if t > traj.time[-1] + 1e-9:
                     ax.set_facecolor("0.92")
                     ax.text(0.5, 0.5, f"fell at\n{result['survived_s']:.2f} s", ha="center", va="center",
                             transform=ax.transAxes, fontsize=7)
                 else:
                     ax.imshow(renderer.frame(traj, t, arrow=True, crop=True))
-                if r == 0:
-                    ax.set_title(f"{t:g} s", fontsize=7)
-                if c == 0:
-                    ax.set_ylabel(g.label, fontsize=7)
     name = "figures/fig13_push_filmstrip.png"
     _save(fig, out / name)
     return FigureEntry(title, name, f"Condition {name_!r}, the first start of each controller, frames at the same "

@@ -14,95 +14,17 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from reflexdsl.fileio import write_json_atomic, write_text_atomic
 
-from .episodes import Cache, Plan, ResolvedController
+from .episodes import Plan
+from .groups import FigureEntry, Group, _experiment_groups, _nominal_condition, collect
 from .paper import level_key, paper_push, paper_speeds, paper_title, paper_value, speed_key
-from .spec import METHOD_NAMES, METHOD_ORDER, Condition
+from .spec import METHOD_NAMES, METHOD_ORDER
 
 REPORT_MD, REPORT_HTML, RESULTS_JSON, FIGURES = "report.md", "report.html", "results.json", "figures"
-
-
-# ------------------------------------------------------------------ aggregation
-@dataclass
-class Group:
-    """One controller under one condition: its finished episodes, in start order."""
-
-    rc: ResolvedController
-    condition: Condition
-    keys: list[str]
-    results: list[dict] = field(default_factory=list)
-
-    @property
-    def speed(self) -> float:
-        return self.rc.controller.speed
-
-    @property
-    def method(self) -> str:
-        return self.rc.controller.method
-
-    @property
-    def label(self) -> str:
-        return self.rc.label
-
-    @property
-    def complete(self) -> bool:
-        return len(self.results) == len(self.keys)
-
-    def outcome(self, key: str) -> list[float]:
-        return [float(r[key]) for r in self.results]
-
-    def metric(self, key: str) -> list[float]:
-        return [float(r["metrics"][key]) for r in self.results if r.get("metrics") and r["metrics"].get(key) is not None]
-
-    def survived(self) -> str:
-        return f"{sum(not r['fell'] for r in self.results)}/{len(self.keys)}"
-
-    def speed_errors(self) -> list[float]:
-        return [abs(r["speed_m_s"] - self.speed) for r in self.results]
-
-    def rms(self, slot: str) -> list[float]:
-        return [r["residual_rms"][slot] for r in self.results if slot in r.get("residual_rms", {})]
-
-    def slots(self) -> list[str]:
-        return list(dict.fromkeys(s for r in self.results for s in r.get("residual_rms", {})))
-
-    def why_no_gait(self) -> str | None:
-        """Why no gait metric exists (every start fell or was too short), or None."""
-        if not self.results:
-            return "not run yet"
-        if any(r.get("metrics") for r in self.results):
-            return None
-        r = self.results[0]
-        fell = f"fell at {r['survived_s']:.2f} s; " if r["fell"] else ""
-        return fell + (r.get("analysis_error") or "no gait cycles")
-
-    def mean_metrics(self) -> dict[str, Any]:
-        """The means of the gait metrics over the analysed starts (for the bar figures)."""
-        keys = {k for r in self.results if r.get("metrics") for k, v in r["metrics"].items()
-                if isinstance(v, int | float) and not isinstance(v, bool)}
-        out: dict[str, Any] = {"label": self.label, "target_speed_m_s": self.speed}
-        for k in sorted(keys):
-            values = self.metric(k)
-            out[k] = float(np.mean(values)) if values else None
-        return out
-
-
-def collect(plan: Plan, out_dir) -> dict[tuple[int, str], Group]:
-    cache = Cache(out_dir)
-    groups: dict[tuple[int, str], Group] = {}
-    for e in plan.episodes:
-        g = groups.setdefault((e.controller, e.condition),
-                              Group(plan.controllers[e.controller], plan.protocol.condition(e.condition), []))
-        g.keys.append(e.key)
-        result = cache.load(e.key) if cache.has(e.key) else None
-        if result is not None:
-            g.results.append(result)
-    return groups
 
 
 # ------------------------------------------------------------------ cells
@@ -134,10 +56,6 @@ class Table:
 
 
 # ------------------------------------------------------------------ the tables
-def _nominal_condition(plan: Plan) -> Condition | None:
-    return next((c for c in plan.protocol.conditions if c.experiment == "nominal"), None)
-
-
 def _speeds(plan: Plan) -> list[float]:
     return sorted(set(paper_speeds()) | {c.speed for c in plan.protocol.controllers})
 
@@ -246,10 +164,6 @@ def table6(plan, groups) -> tuple[Table, Table]:
                     [("cv_stride_time_pct", 2), ("cv_stride_length_pct", 2)])
     b.notes = []  # said once, under (a)
     return a, b
-
-
-def _experiment_groups(plan, groups, experiment: str) -> list[Group]:
-    return [g for g in groups.values() if g.condition.experiment == experiment]
 
 
 def _by_method(groups: list[Group]) -> list[tuple[int, str]]:
@@ -376,14 +290,6 @@ def all_tables(plan, groups) -> list[Table]:
 
 
 # ------------------------------------------------------------------ rendering the report
-@dataclass
-class FigureEntry:
-    title: str
-    file: str | None  # relative to the run folder; None when it could not be drawn
-    caption: str
-    video: bool = False
-
-
 def _md_table(t: Table) -> str:
     def row(cells):
         return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"

@@ -14,7 +14,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from reflexdsl.lang.backend.layout import Shared, header, index_tables, residual_prologue, step_function
+from reflexdsl.lang.backend.layout import (
+    Shared,
+    header,
+    index_tables,
+    residual_prologue,
+    step_function,
+    window_prologue,
+)
 from reflexdsl.lang.backend.plan import N_PHASES, KernelPlan, Term
 
 CLIPPED, AT_RUN_TIME, SHARED = 0, 1, 2  # how a term gets its row, in the order rows come in a block
@@ -261,12 +268,8 @@ class Batch:
             if b.n_clip:
                 body += [f"maximum({b.clipped_name}, 0.0, out={b.clipped_name})"]
         if n_windows:
+            body += window_prologue("wmin", "wmax")
             body += [
-                "# windows (ConditionalMuscleReflex): outside [min, max] and moving further out -> only the constant",
-                "if residual is not None and w_slots:",
-                "    wmin_now, wmax_now = window_bounds(res)",
-                "else:",
-                "    wmin_now, wmax_now = wmin, wmax",
                 "greater(wq, wmax_now, out=b_out)",
                 "greater(wv, 0.0, out=b_dir)",
                 "logical_and(b_out, b_dir, out=b_out)",

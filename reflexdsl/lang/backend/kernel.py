@@ -40,13 +40,17 @@ def _checked(raw):
       NonFiniteInput; the bad reading is then in the sensor history, so `reset()` before stepping again.
       A ±inf reading that stays ±inf is clamped to the output range like any large value (the excitations are
       always finite); the walker never produces one (its health check ends the episode first).
-    The checks are two sums over the small action and output arrays (≈1–2 µs a step); valid outputs are unchanged.
+    The checks are one `.sum()` of the output (and one of the action, when one is given): ≈1 µs each a step;
+    valid outputs are unchanged.  An array-like action is converted here once, as the step function would.
     """
-    isfinite, isnan, total = math.isfinite, math.isnan, np.sum
+    isfinite, isnan, ndarray, asarray = math.isfinite, math.isnan, np.ndarray, np.asarray
 
     def step(sensors, phase, residual=None):
-        if residual is not None and not isfinite(total(residual)):
-            raise NonFiniteInput("the residual action is not finite (NaN or ±inf)")
+        if residual is not None:
+            if type(residual) is not ndarray:
+                residual = asarray(residual, dtype=float)
+            if not isfinite(residual.sum()):
+                raise NonFiniteInput("the residual action is not finite (NaN or ±inf)")
         u = raw(sensors, phase, residual)
         if isnan(u.sum()):
             raise NonFiniteInput("a non-finite sensor reading reached the excitations (NaN)")

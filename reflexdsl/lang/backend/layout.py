@@ -1,6 +1,7 @@
 """What both kernel layouts (single.py, batch.py) share: the window bounds and their residual slots, the
-reset bookkeeping, the residual action's shape, the ring-buffer index tables and the generated header and
-residual prologue.  The names bound in `Shared.namespace` are the ones the generated source reads."""
+reset bookkeeping, the residual action's shape, the ring-buffer index tables and the generated header,
+residual prologue and window prologue.  The names bound in `Shared.namespace` are the ones the generated
+source reads."""
 
 from __future__ import annotations
 
@@ -105,6 +106,18 @@ def residual_prologue(scale_line: str) -> list[str]:
         "    if residual.shape != residual_shape:",
         "        residual = fix_residual_shape(residual)",
         "    " + scale_line,
+    ]
+
+
+def window_prologue(fixed_min: str, fixed_max: str) -> list[str]:
+    """Generated lines that pick the window bounds: per env from the slots when a residual action modulates
+    them, else the fixed bounds named `fixed_min`, `fixed_max`."""
+    return [
+        "# windows (ConditionalMuscleReflex): outside [min, max] and moving further out -> only the constant",
+        "if residual is not None and w_slots:",
+        "    wmin_now, wmax_now = window_bounds(res)",
+        "else:",
+        f"    wmin_now, wmax_now = {fixed_min}, {fixed_max}",
     ]
 
 

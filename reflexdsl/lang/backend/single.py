@@ -10,7 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from reflexdsl.lang.backend.layout import Shared, header, index_tables, residual_prologue, step_function
+from reflexdsl.lang.backend.layout import (
+    Shared,
+    header,
+    index_tables,
+    residual_prologue,
+    step_function,
+    window_prologue,
+)
 from reflexdsl.lang.backend.plan import N_PHASES, KernelPlan
 
 
@@ -131,13 +138,7 @@ class SingleEnv:
             body += [f"maximum(x_clip, 0.0, out=x_clip)  # the first {n_clip} terms are clipped"]
         if n_windows:
             # a few windows: plain Python comparisons beat ten tiny numpy calls
-            body += [
-                "# windows (ConditionalMuscleReflex): outside [min, max] and moving further out -> only the constant",
-                "if residual is not None and w_slots:",
-                "    wmin_now, wmax_now = window_bounds(res)",
-                "else:",
-                "    wmin_now, wmax_now = wmin_list, wmax_list",
-            ]
+            body += window_prologue("wmin_list", "wmax_list")
             for i in range(n_windows):
                 body += [
                     f"q = gathered.item({n_terms + i})",

@@ -134,15 +134,21 @@ def value_outside_bounds(topo: Topology) -> Iterator[Diagnostic]:
                          "move the value inside the bounds or widen them")
 
 
-def delay_without_unit(topo: Topology) -> Iterator[Diagnostic]:
-    """E311: a delay says ms or s (a `$constant` may carry the unit)."""
+def _delays(topo: Topology) -> Iterator[tuple]:
+    """(pathway, delay value, its `$constant` or None, unit or None) of each pathway with a delay; a
+    `$constant` may carry the unit."""
     table = constants(topo)
     for _block, p in topo.pathways():
         if p.delay is None:
             continue
         v = p.delay.value
         c = table.get(v.const) if v.const else None
-        unit = p.delay.unit or (c.unit if c else None)
+        yield p, v, c, p.delay.unit or (c.unit if c else None)
+
+
+def delay_without_unit(topo: Topology) -> Iterator[Diagnostic]:
+    """E311: a delay says ms or s (a `$constant` may carry the unit)."""
+    for p, v, c, unit in _delays(topo):
         seconds = number(topo, v)
         if unit is None and (v.const is None or c is not None):
             yield report(topo, "E311", p.delay.span, f"the delay of `{label(p)}` has no unit",
@@ -165,13 +171,7 @@ MAX_DELAY_S = 1.0  # a longer delay is E409 (nerve delays are tens of ms); with 
 
 def delay_too_long(topo: Topology) -> Iterator[Diagnostic]:
     """E409: a delay is at most MAX_DELAY_S (the kernel keeps that much sensor history in memory)."""
-    table = constants(topo)
-    for _block, p in topo.pathways():
-        if p.delay is None:
-            continue
-        v = p.delay.value
-        c = table.get(v.const) if v.const else None
-        unit = p.delay.unit or (c.unit if c else None)
+    for p, v, _c, unit in _delays(topo):
         raw = number(topo, v)
         if raw is None or unit is None:
             continue
