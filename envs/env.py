@@ -25,6 +25,7 @@ from reflexdsl.resources import DEFAULT_TOPOLOGY
 from .gait_phase import GaitThresholds
 from .model import COORDINATES, MUSCLES
 from .observation import OBS_BLOCKS, OBS_DIM, OBS_LAYOUT
+from .randomization import Randomization
 from .recorder import Recorder
 from .reward import TERMS, RewardWeights, reward_terms
 from .walker import InitialState, Push, Walker
@@ -121,6 +122,11 @@ def _render_size(name, value):
         _whole(1, MAX_RENDER_SIZE)(name, v)
 
 
+def _randomize(name, value):
+    if value is not None:
+        Randomization.from_mapping(value)
+
+
 def _render_mode(name, value):
     if value is not None and value != "rgb_array":
         raise ValueError(f"render_mode must be 'rgb_array' or None, got {value!r}")
@@ -135,7 +141,7 @@ ARGUMENT_CHECKS = {
     "random_swap": _flag, "pushes": _pushes, "weakness": _mapping(_real(0, 2, lo_open=True), "scale in (0, 2]"),
     "record": _flag, "render_mode": _render_mode, "render_size": _render_size,
     "init_offsets": _mapping(_real(-math.pi, math.pi), "radians in [-pi, pi]"),
-    "pelvis_height_offset": _real(-0.5, 0.5, optional=True), "swap_legs": _flag,
+    "pelvis_height_offset": _real(-0.5, 0.5, optional=True), "swap_legs": _flag, "randomize": _randomize,
 }
 
 
@@ -170,14 +176,15 @@ class H0918WalkEnv(gym.Env):
                  weakness: dict[str, float] | None = None, record: bool = False,
                  render_mode: str | None = None, render_size: tuple[int, int] = (640, 480),
                  init_offsets: dict[str, float] | None = None, pelvis_height_offset: float | None = None,
-                 swap_legs: bool = False):
+                 swap_legs: bool = False, randomize: dict | None = None):
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
         check_env_arguments(dict(
             duration_s=duration_s, control_dt=control_dt, frame_skip=frame_skip, residual=residual, reward=reward,
             position_noise=position_noise, velocity_noise=velocity_noise, random_swap=random_swap, pushes=pushes,
             weakness=weakness, record=record, render_mode=render_mode, render_size=render_size,
-            init_offsets=init_offsets, pelvis_height_offset=pelvis_height_offset, swap_legs=swap_legs))
+            init_offsets=init_offsets, pelvis_height_offset=pelvis_height_offset, swap_legs=swap_legs,
+            randomize=randomize))
         if not (isinstance(target_speed, numbers.Real) and target_speed > 0 and math.isfinite(target_speed)):
             raise ValueError(f"target speed must be a positive number of m/s, got {target_speed}")
         if duration_s <= 0 or frame_skip < 1:
@@ -199,6 +206,10 @@ class H0918WalkEnv(gym.Env):
             self.init.pelvis_height_offset = float(pelvis_height_offset)
         self.init.swap_legs = bool(swap_legs)
         self.random_swap = random_swap
+        # training-only scenario randomization (envs/randomization.py): drawn per episode on top of these
+        self.randomization = Randomization.from_mapping(randomize) if randomize is not None else None
+        self._base_strength = self.walker.strength.copy()
+        self._base_pushes = list(self.walker.pushes)
         self.weights = RewardWeights.from_mapping(reward or {})
         self.residual_names = tuple(self.kernel.residual_names) if mode == "residual" else ()
         if mode == "residual" and not self.residual_names:
@@ -231,13 +242,24 @@ class H0918WalkEnv(gym.Env):
         if self.random_swap:
             init = InitialState(init.offsets, init.pelvis_height_offset, init.position_noise, init.velocity_noise,
                                 swap_legs=bool(self.np_random.random() < 0.5))
+        scenario = None
+        if self.randomization is not None:
+            strength, pushes = self.randomization.draw(self.np_random, self._base_strength)
+            self.walker.strength = strength
+            self.walker.h.set_strength(strength)
+            self.walker.pushes = self._base_pushes + pushes
+            scenario = {"strength": {m: float(s) for m, s in zip(MUSCLES, strength) if s != 1.0},
+                        "pushes": [(p.force_N, p.start_s, p.period_s) for p in pushes]}
         self.walker.reset(init, self.target_speed, self.np_random)
         self._steps = 0
         self._delta_p[:] = 0.0
         self._prev_delta_p[:] = 0.0
         com, comv = self.walker.com()
         self._distance_start = float(com[0])
-        return self._observation(), self._info({}, com, comv)
+        info = self._info({}, com, comv)
+        if scenario is not None:
+            info["scenario"] = scenario
+        return self._observation(), info
 
     def step(self, action):
         walker = self.walker
