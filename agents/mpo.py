@@ -10,12 +10,17 @@ One `MPO.update(batch)` does, on a replayed minibatch:
      alpha_mean, alpha_std learned by gradient descent on their duals);
   4. Polyak-average the target networks.
 The loss pieces are module-level functions so the tests can check each against its definition.
+agents/mpo_reference.py keeps the update as first written; tests/agents/test_mpo_reference.py holds this one
+to it bit for bit, so a speed-up here may change how, never what, it computes. A `PhaseClock` on the agent
+times the update's phases (`reflexdsl bench train --breakdown`).
 """
 
 from __future__ import annotations
 
+import collections
 import copy
 import math
+import time
 
 import numpy as np
 import torch
@@ -26,6 +31,7 @@ from .networks import GaussianActor, QCritic
 from .normalizer import ObservationNormalizer
 
 DUAL_FLOOR = 1e-8  # added after softplus so temperatures and multipliers stay strictly positive
+LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))  # torch.distributions.Normal's constant, computed its way
 
 
 def positive(log_value: torch.Tensor) -> torch.Tensor:
@@ -63,10 +69,49 @@ def constraint_losses(kl_per_dim: torch.Tensor, multiplier: torch.Tensor, epsilo
     return penalty, dual_loss
 
 
+def gaussian_log_prob(actions: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+    """Per-dimension log N(a; mean, std), as torch.distributions.Normal(mean, std).log_prob(a) computes it (the
+    same ops in the same order), without the distribution object and its argument checks."""
+    return -((actions - mean) ** 2) / (2 * std**2) - std.log() - LOG_SQRT_2PI
+
+
 def weighted_log_likelihood(weights: torch.Tensor, actions: torch.Tensor, mean: torch.Tensor, std: torch.Tensor):
     """-mean_i sum_j w_ij log N(a_ij; mean_i, std_i), log-probabilities summed over action dimensions."""
-    log_prob = torch.distributions.Normal(mean, std).log_prob(actions).sum(dim=-1)
+    log_prob = gaussian_log_prob(actions, mean, std).sum(dim=-1)
     return -(weights * log_prob).sum(dim=0).mean()
+
+
+class PhaseClock:
+    """Seconds per phase of `MPO.update`, summed over updates (`reflexdsl bench train --breakdown`).
+
+    torch on the CPU has finished an op when it returns, so a lap times exactly the ops issued since the
+    previous lap. The default timer is this process's CPU time, which leaves out the time other jobs on a
+    shared machine take the cores. An agent's clock is `NO_CLOCK` unless a benchmark sets one.
+    """
+
+    def __init__(self, timer=time.process_time):
+        self.seconds: dict[str, float] = collections.defaultdict(float)
+        self.timer = timer
+        self._last = 0.0
+
+    def start(self) -> None:
+        self._last = self.timer()
+
+    def lap(self, phase: str) -> None:
+        now = self.timer()
+        self.seconds[phase] += now - self._last
+        self._last = now
+
+
+class _NoClock:
+    def start(self) -> None:
+        pass
+
+    def lap(self, phase: str) -> None:
+        pass
+
+
+NO_CLOCK = _NoClock()
 
 
 class MPO:
@@ -92,6 +137,7 @@ class MPO:
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic, fused=True)
         self.dual_optimizer = torch.optim.Adam(self.duals(), lr=config.lr_dual, fused=True)
         self.generator = torch.Generator().manual_seed(seed)
+        self.clock: PhaseClock | _NoClock = NO_CLOCK
 
     def duals(self) -> list[nn.Parameter]:
         return [self.log_temperature, self.log_penalty_temperature, self.log_alpha_mean, self.log_alpha_std]
@@ -123,40 +169,51 @@ class MPO:
     def update(self, batch: dict[str, np.ndarray], actor: bool = True) -> dict[str, float]:
         """One minibatch: critic, then (unless `actor` is False, the critic warm-up) actor and duals, then
         the Polyak step of both targets."""
+        self.clock.start()
         obs = torch.from_numpy(batch["obs"])
-        next_obs = torch.from_numpy(batch["next_obs"])
+        with torch.no_grad():
+            obs_norm = self.normalizer(obs)  # the critic's input, and the actor's: normalized once
         stats = self.update_critic(obs, torch.from_numpy(batch["actions"]), torch.from_numpy(batch["rewards"]),
-                                   next_obs, torch.from_numpy(batch["discounts"]))
+                                   torch.from_numpy(batch["next_obs"]), torch.from_numpy(batch["discounts"]),
+                                   obs_norm=obs_norm)
         if actor:
-            stats.update(self.update_actor(obs))
+            stats.update(self.update_actor(obs, obs_norm=obs_norm))
         self.update_targets()
+        self.clock.lap("polyak")
         return stats
 
-    def update_critic(self, obs, actions, rewards, next_obs, discounts) -> dict[str, float]:
-        config = self.config
+    def update_critic(self, obs, actions, rewards, next_obs, discounts, obs_norm=None) -> dict[str, float]:
+        config, clock = self.config, self.clock
         with torch.no_grad():
             next_norm = self.normalizer(next_obs)
             mean, std = self.target_actor(next_norm if config.normalize_actor else next_obs)
             next_actions = self._sample(mean, std, config.critic_target_samples)
             next_values = self.target_critic(next_norm, next_actions).mean(dim=0)
             targets = rewards + discounts * next_values
-        values = self.critic(self.normalizer(obs), actions)
+        clock.lap("critic target")
+        values = self.critic(self.normalizer(obs) if obs_norm is None else obs_norm, actions)
         loss = nn.functional.mse_loss(values, targets)
+        clock.lap("critic forward")
         self.critic_optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        clock.lap("critic backward")
         self.critic_optimizer.step()
-        return {"critic/loss": loss.item(), "critic/q": values.mean().item()}
+        clock.lap("critic adam")
+        stats = {"critic/loss": loss.item(), "critic/q": values.mean().item()}
+        clock.lap("critic stats")
+        return stats
 
-    def update_actor(self, obs: torch.Tensor) -> dict[str, float]:
-        config = self.config
+    def update_actor(self, obs: torch.Tensor, obs_norm: torch.Tensor | None = None) -> dict[str, float]:
+        config, clock = self.config, self.clock
         with torch.no_grad():
-            for dual in self.duals():
-                dual.clamp_(min=config.min_log_dual)
-            obs_norm = self.normalizer(obs)
+            torch._foreach_clamp_min_(self.duals(), config.min_log_dual)
+            if obs_norm is None:
+                obs_norm = self.normalizer(obs)
             actor_in = obs_norm if config.normalize_actor else obs
             target_mean, target_std = self.target_actor(actor_in)
             actions = self._sample(target_mean, target_std, config.action_samples)  # (N, B, A)
             values = self.target_critic(obs_norm, actions)  # (N, B)
+        clock.lap("actor target")
 
         temperature = positive(self.log_temperature)
         weights, temperature_loss = e_step(values, temperature, config.epsilon)
@@ -167,6 +224,7 @@ class MPO:
                                                    config.epsilon_penalty)
             weights = weights + penalty_weights
             dual_loss = dual_loss + penalty_loss
+        clock.lap("e-step")
 
         mean, std = self.actor(actor_in)
         mean_loss = weighted_log_likelihood(weights, actions, mean, target_std)
@@ -177,24 +235,31 @@ class MPO:
         alpha_std = positive(self.log_alpha_std)
         mean_penalty, alpha_mean_loss = constraint_losses(kl_mean, alpha_mean, config.epsilon_mean)
         std_penalty, alpha_std_loss = constraint_losses(kl_std, alpha_std, config.epsilon_std)
-
         loss = mean_loss + std_loss + mean_penalty + std_penalty + dual_loss + alpha_mean_loss + alpha_std_loss
+        clock.lap("m-step")
         self.actor_optimizer.zero_grad(set_to_none=True)
         self.dual_optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        clock.lap("actor backward")
         self.actor_optimizer.step()
         self.dual_optimizer.step()
-        return {"actor/mean_loss": mean_loss.item(), "actor/std_loss": std_loss.item(),
-                "actor/kl_mean": kl_mean.mean().item(), "actor/kl_std": kl_std.mean().item(),
-                "actor/std": std.mean().item(), "dual/temperature": temperature.item(),
-                "dual/alpha_mean": alpha_mean.mean().item(), "dual/alpha_std": alpha_std.mean().item()}
+        clock.lap("actor adam")
+        # .item() on the CPU is a copy, no device sync: cheaper than stacking the statistics first
+        stats = {"actor/mean_loss": mean_loss.item(), "actor/std_loss": std_loss.item(),
+                 "actor/kl_mean": kl_mean.mean().item(), "actor/kl_std": kl_std.mean().item(),
+                 "actor/std": std.mean().item(), "dual/temperature": temperature.item(),
+                 "dual/alpha_mean": alpha_mean.mean().item(), "dual/alpha_std": alpha_std.mean().item()}
+        clock.lap("actor stats")
+        return stats
 
     @torch.no_grad()
     def update_targets(self) -> None:
+        """target <- (1 - c) target + c online, over all parameters of both networks at once."""
         coeff = self.config.target_coeff
-        for online, target in ((self.actor, self.target_actor), (self.critic, self.target_critic)):
-            for param, target_param in zip(online.parameters(), target.parameters(), strict=True):
-                target_param.mul_(1.0 - coeff).add_(param, alpha=coeff)
+        online = [*self.actor.parameters(), *self.critic.parameters()]
+        targets = [*self.target_actor.parameters(), *self.target_critic.parameters()]
+        torch._foreach_mul_(targets, 1.0 - coeff)
+        torch._foreach_add_(targets, online, alpha=coeff)
 
     # ---- checkpoints
 

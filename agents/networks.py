@@ -59,10 +59,12 @@ class QCritic(nn.Module):
         """obs (B, obs_dim) with actions (B, act_dim) -> (B,), or actions (N, B, act_dim) -> (N, B).
 
         The first layer is Linear([s, a]) = W_s s + W_a a + b. With N actions per state the W_s s half
-        is computed once per state and broadcast, which saves most of the first layer's cost.
+        is computed once per state and broadcast, which saves most of the first layer's cost; it is added
+        in place into the (N, B, hidden) W_a a, which saves allocating and writing a second one.
         """
         weight_obs = self.first.weight[:, : self.obs_dim]
         weight_act = self.first.weight[:, self.obs_dim:]
-        pre = nn.functional.linear(obs, weight_obs, self.first.bias) + nn.functional.linear(actions, weight_act)
+        state_part = nn.functional.linear(obs, weight_obs, self.first.bias)
+        pre = nn.functional.linear(actions, weight_act).add_(state_part)
         hidden = self.rest(torch.relu_(pre))
         return self.value_head(hidden).squeeze(-1)

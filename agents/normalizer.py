@@ -52,7 +52,8 @@ class ObservationNormalizer:
         return np.maximum(np.sqrt(self.m2 / self.count), self.std_floor)
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
-        return ((obs - self._mean_t) / self._std_t).clamp(-self.clip, self.clip)
+        # in place after the subtraction, which made a new tensor: one allocation instead of three
+        return (obs - self._mean_t).div_(self._std_t).clamp_(-self.clip, self.clip)
 
     def normalize_numpy(self, obs: np.ndarray) -> np.ndarray:
         return np.clip((obs - self.mean) / self.std, -self.clip, self.clip)

@@ -7,6 +7,10 @@ overall steps/s, the share of wall time in simulation (vector env step), acting 
 updates, and the rest (replay, logging, checkpoint), and this process's CPU time per 1000 steps (for
 "sync" rows that is all the work, so it does not depend on what else the machine runs; "async" rows
 leave out the env workers). All rows come from one run, so their ratios are comparable.
+
+`measure_breakdown` times one minibatch update phase by phase (agents/mpo.py's PhaseClock, in this process's
+CPU time) on random transitions of the env's sizes, and the reference update (agents/mpo_reference.py, the
+update as first written) side by side with it.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from pathlib import Path
 
 # updates start after this many steps, so a short benchmark row still measures them
 STEPS_BEFORE_BATCHES = 1000
+BREAKDOWN_REPLAY = 10_000  # random transitions the breakdown's minibatches are drawn from
 
 
 @dataclass
@@ -38,6 +43,24 @@ class TrainRow:
     cpu_s_per_1k_steps: float
     sim_cpu_s_per_1k_steps: float
     update_cpu_s_per_1k_steps: float
+
+
+@dataclass
+class UpdateBreakdown:
+    obs_dim: int
+    act_dim: int
+    batch_size: int
+    action_samples: int
+    critic_target_samples: int
+    hidden_sizes: list[int]
+    threads: int
+    updates: int  # minibatch updates per round, of each implementation
+    rounds: int  # the two implementations alternate; each one's fastest round counts
+    # CPU ms of this process (nothing else runs in it meanwhile), so other jobs on the machine count less
+    update_ms: float  # per minibatch update, replay sampling included, agents/mpo.py
+    reference_ms: float  # the same for the reference update, agents/mpo_reference.py
+    identical: bool  # both agents' parameters, optimizer moments and statistics bit-identical at the end
+    phases_ms: dict[str, float]  # ms per update in each phase, from the fastest round of agents/mpo.py
 
 
 def bench_hyperparameters(steps: int):
@@ -96,3 +119,71 @@ def _row(n_envs: int, vector: str, schedule: str, n_threads: int, summary: dict,
         ms_per_minibatch=1e3 * update_wall / max(summary["updates"], 1), cpu_s_per_1k_steps=1000 * cpu / done,
         sim_cpu_s_per_1k_steps=1000 * timers["sim_cpu"] / done,
         update_cpu_s_per_1k_steps=1000 * timers["update_cpu"] / done)
+
+
+def measure_breakdown(spec, hparams, threads: int = 1, updates: int = 30, rounds: int = 5,
+                      seed: int = 0) -> UpdateBreakdown:
+    """Two agents from one seed for the sizes of the env `spec` (an agents EnvSpec), each drawing minibatches of
+    one replay of random transitions with its own copy of one generator: one updated by MPO.update with a
+    PhaseClock, the other by the reference update; the rounds alternate which goes first."""
+    from reflexdsl.agents.threads import setup_torch_threads
+
+    setup_torch_threads(threads)
+    import numpy as np
+    import torch
+
+    from reflexdsl.agents.environments import check_spaces, make_env
+    from reflexdsl.agents.mpo import MPO, PhaseClock
+    from reflexdsl.agents.mpo_reference import identical_states, reference_update
+    from reflexdsl.agents.replay import ReplayBuffer
+    from reflexdsl.agents.trainer import keep_freed_memory_in_heap
+
+    env = make_env(spec)
+    try:
+        obs_dim, act_dim = check_spaces(env.observation_space, env.action_space)
+    finally:
+        env.close()
+    keep_freed_memory_in_heap()  # as the trainer does
+    mpo = hparams.mpo
+    # stored as one vector step of BREAKDOWN_REPLAY envs
+    replay = ReplayBuffer(BREAKDOWN_REPLAY, obs_dim, act_dim, n_envs=BREAKDOWN_REPLAY, discount=mpo.discount)
+    rng = np.random.default_rng(seed)
+    obs = rng.normal(size=(BREAKDOWN_REPLAY, obs_dim)).astype(np.float32)
+    replay.store(obs, rng.normal(size=(BREAKDOWN_REPLAY, act_dim)).astype(np.float32),
+                 rng.normal(size=BREAKDOWN_REPLAY).astype(np.float32),
+                 rng.normal(size=(BREAKDOWN_REPLAY, obs_dim)).astype(np.float32),
+                 rng.random(BREAKDOWN_REPLAY) < 0.01, np.zeros(BREAKDOWN_REPLAY, bool))
+    fast, reference = MPO(obs_dim, act_dim, mpo, seed), MPO(obs_dim, act_dim, mpo, seed)
+    for agent in (fast, reference):
+        agent.normalizer.record(obs)
+        agent.normalizer.commit()
+    runs = {"fast": (fast, fast.update, np.random.default_rng(seed + 1)),
+            "reference": (reference, lambda batch, agent=reference: reference_update(agent, batch),
+                          np.random.default_rng(seed + 1))}
+    stats = {name: [] for name in runs}
+
+    def one_round(name: str) -> tuple[float, dict[str, float]]:
+        agent, update, batch_rng = runs[name]
+        agent.clock = clock = PhaseClock(time.process_time)
+        start = time.process_time()
+        for _ in range(updates):
+            sample_start = time.process_time()
+            batch = replay.sample(mpo.batch_size, batch_rng)
+            clock.seconds["replay sample"] += time.process_time() - sample_start
+            stats[name].append(update(batch))
+        return time.process_time() - start, dict(clock.seconds)
+
+    one_round("fast"), one_round("reference")  # warm-up: first-touch allocations, lazy inits
+    best = {name: (float("inf"), {}) for name in runs}
+    for index in range(rounds):
+        for name in (("fast", "reference") if index % 2 == 0 else ("reference", "fast")):
+            best[name] = min(best[name], one_round(name), key=lambda run: run[0])
+    identical = stats["fast"] == stats["reference"] and identical_states(fast.state_dict(), reference.state_dict())
+    fast_s, phases = best["fast"]
+    return UpdateBreakdown(
+        obs_dim=obs_dim, act_dim=act_dim, batch_size=mpo.batch_size, action_samples=mpo.action_samples,
+        critic_target_samples=mpo.critic_target_samples, hidden_sizes=list(mpo.hidden_sizes),
+        threads=torch.get_num_threads(), updates=updates, rounds=rounds, update_ms=1e3 * fast_s / updates,
+        reference_ms=1e3 * best["reference"][0] / updates, identical=identical,
+        phases_ms={phase: 1e3 * seconds / updates for phase, seconds in phases.items()})
+

@@ -35,10 +35,24 @@ def test_bench_train_json(capsys):
     assert row["steps_per_s"] > 0 and row["ms_per_minibatch"] > 0
 
 
+def test_bench_train_breakdown_times_every_phase_beside_the_reference(capsys):
+    assert main(["bench", "train", "--env-id", "Pendulum-v1", "--steps", "2000", "--envs", "1", "--vector", "sync",
+                 "--schedule", "rounds", "--breakdown", "--breakdown-updates", "2", "--breakdown-rounds", "1",
+                 "--json"]) == 0
+    breakdown = json.loads(capsys.readouterr().out)["breakdown"]
+    assert (breakdown["obs_dim"], breakdown["act_dim"], breakdown["batch_size"]) == (3, 1, 256)
+    assert breakdown["identical"] is True
+    assert breakdown["update_ms"] > 0 and breakdown["reference_ms"] > 0
+    phases = breakdown["phases_ms"]
+    assert {"replay sample", "critic target", "actor target", "m-step", "polyak"} <= set(phases)
+    assert sum(phases.values()) == pytest.approx(breakdown["update_ms"], rel=0.05)
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--envs", "one"], "comma-separated whole numbers"),
     (["--vector", "threads"], "--vector takes sync and/or async"),
     (["--steps", "100"], "--steps must be at least 2000"),
+    (["--breakdown", "--breakdown-rounds", "0"], "--breakdown-updates and --breakdown-rounds must be positive"),
 ])
 def test_bench_train_bad_options(capsys, argv, message):
     assert main(["bench", "train", *argv]) == 2

@@ -27,6 +27,7 @@ class TrainBench:
     schedule: str  # the update schedule every row trains on
     machine: dict
     rows: list[bench.TrainRow]
+    breakdown: bench.UpdateBreakdown | None = None  # --breakdown
 
 
 def register(subparsers) -> None:
@@ -45,6 +46,13 @@ def register(subparsers) -> None:
     parser.add_argument("--threads", default="1", metavar="N,...", help="torch thread counts to compare")
     parser.add_argument("--schedule", default="rounds,overlap", metavar="KIND,...",
                         help="update schedules to compare (agents/config.py's SCHEDULES)")
+    parser.add_argument("--breakdown", action="store_true",
+                        help="first time one minibatch update phase by phase, beside the reference update "
+                             "(agents/mpo_reference.py), on random transitions of the env's sizes")
+    parser.add_argument("--breakdown-updates", type=int, default=30, metavar="N",
+                        help="updates per breakdown round (default 30, one group)")
+    parser.add_argument("--breakdown-rounds", type=int, default=5, metavar="R",
+                        help="rounds per implementation, alternating; the fastest counts (default 5)")
     add_json_option(parser)
     parser.set_defaults(func=run)
 
@@ -69,6 +77,8 @@ def run(args: argparse.Namespace) -> int:
             or min(env_counts + thread_counts) < 1):
         raise UserError(f"--vector takes sync and/or async, --schedule some of {', '.join(SCHEDULES)}; "
                         "--envs and --threads must be positive")
+    if min(args.breakdown_updates, args.breakdown_rounds) < 1:
+        raise UserError("--breakdown-updates and --breakdown-rounds must be positive")
     if args.steps < 2 * bench.STEPS_BEFORE_BATCHES:
         raise UserError(f"--steps must be at least {2 * bench.STEPS_BEFORE_BATCHES} (updates start after "
                         f"{bench.STEPS_BEFORE_BATCHES} steps)")
@@ -78,6 +88,9 @@ def run(args: argparse.Namespace) -> int:
     result = TrainBench(spec.describe(), args.steps,
                         f"{mpo.batch_iterations}x{mpo.batch_size} per {mpo.steps_between_batches} steps",
                         {**describe_machine(), "torch": torch.__version__}, [])
+    if args.breakdown:
+        result.breakdown = bench.measure_breakdown(spec, bench.bench_hyperparameters(args.steps), thread_counts[0],
+                                                   args.breakdown_updates, args.breakdown_rounds)
     rows = bench.measure_train(spec, args.steps, env_counts, kinds, schedules, thread_counts)
     if args.json:
         result.rows = list(rows)
@@ -85,7 +98,22 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"bench train: {result.env}, {result.steps} steps per row, schedule {result.schedule}")
     print(machine_line(result.machine))
+    if result.breakdown is not None:
+        print_breakdown(result.breakdown)
     print(" ".join(f"{header:{fmt.split('.')[0].rstrip('f')}}" for header, _, fmt in COLUMNS))
     for row in rows:  # printed as each configuration finishes
         print(" ".join(f"{getattr(row, name):{fmt}}" for _, name, fmt in COLUMNS), flush=True)
     return 0
+
+
+def print_breakdown(breakdown: bench.UpdateBreakdown) -> None:
+    b = breakdown
+    print(f"update breakdown: obs {b.obs_dim}, act {b.act_dim}, batch {b.batch_size}, N {b.action_samples} "
+          f"(critic target {b.critic_target_samples}), hidden {'x'.join(map(str, b.hidden_sizes))}, "
+          f"{b.threads} thread(s); CPU time, fastest of {b.rounds} alternating rounds of {b.updates} updates each")
+    print(f"  reference update (agents/mpo_reference.py) {b.reference_ms:7.2f} ms")
+    print(f"  update (agents/mpo.py)                     {b.update_ms:7.2f} ms   {b.reference_ms / b.update_ms:.2f}x, "
+          f"{'bit-identical' if b.identical else 'NOT identical'} states and statistics")
+    print(f"  {'phase':<16} {'ms':>6} {'share':>6}")
+    for phase, ms in b.phases_ms.items():
+        print(f"  {phase:<16} {ms:6.2f} {100 * ms / b.update_ms:5.1f}%")
