@@ -118,17 +118,25 @@ class H0918:
 
     def set_strength(self, scale: np.ndarray) -> None:
         """Scale each muscle's Fmax (1 = nominal); both the active and the passive force follow."""
-        force = self.nominal_force * self._cos_pennation * np.asarray(scale, dtype=float)
-        self.model.actuator_gainprm[:18, 2] = force
-        self.model.actuator_biasprm[:18, 2] = force
+        self.apply_strength(self.model, scale)
         self._refresh_sensor_constants()
+
+    def apply_strength(self, model: mujoco.MjModel, scale: np.ndarray) -> None:
+        """Scale each muscle's Fmax in `model` (this model or a copy of it), as `set_strength` does."""
+        force = self.nominal_force * self._cos_pennation * np.asarray(scale, dtype=float)
+        model.actuator_gainprm[:18, 2] = force
+        model.actuator_biasprm[:18, 2] = force
+
+    def force_factor(self, model: mujoco.MjModel) -> np.ndarray:
+        """What turns MuJoCo's muscle force into tendon force / Fmax, for `model`'s muscle strengths:
+        −cos α0 / (MuJoCo force gain), the gain being Fmax·cos α0·scale."""
+        return -self._cos_pennation / model.actuator_gainprm[:18, 2]
 
     def _refresh_sensor_constants(self) -> None:
         """Constants of the sensor formulas; recomputed when muscle strength changes."""
         c = self._fiber_per_mtu
         ls = self.muscles.tendon_slack_length
-        # tendon force / Fmax = −actuator_force · cos α0 / (MuJoCo force) ; MuJoCo force = Fmax·cos α0·scale
-        self._force_factor = -self._cos_pennation / self.model.actuator_gainprm[:18, 2]
+        self._force_factor = self.force_factor(self.model)
         # l̃ = c·(l_MTU − l_s·(1 + ε)), ε = C2 − 1 + ln((F + C3)/C1)/kT  (F ≥ 0 for muscles)
         self._len_offset = c * ls * _TENDON_C2
         self._len_log_gain = c * ls / _TENDON_KT
@@ -136,16 +144,24 @@ class H0918:
     def muscle_sensors(self, data: mujoco.MjData, out_length: np.ndarray, out_velocity: np.ndarray,
                        out_force: np.ndarray) -> None:
         """Normalized fiber length (tendon-strain corrected), lengthening velocity (l_opt/s) and force F/Fmax."""
-        np.multiply(data.actuator_force[:18], self._force_factor, out=out_force)
-        scratch = self._scratch
+        self.muscle_sensors_from(data.actuator_force[:18], data.actuator_length[:18], data.actuator_velocity[:18],
+                                 self._force_factor, out_length, out_velocity, out_force, self._scratch)
+
+    def muscle_sensors_from(self, actuator_force: np.ndarray, actuator_length: np.ndarray,
+                            actuator_velocity: np.ndarray, force_factor: np.ndarray, out_length: np.ndarray,
+                            out_velocity: np.ndarray, out_force: np.ndarray, scratch: np.ndarray) -> None:
+        """`muscle_sensors` from the muscles' MuJoCo readings, of one env (18,) or of a batch (n_envs, 18):
+        the same elementwise arithmetic either way, so a batch row equals one env's result bit for bit.
+        `force_factor` is `force_factor(model)` (one row per env in a batch), `scratch` an array like the outputs."""
+        np.multiply(actuator_force, force_factor, out=out_force)
         np.multiply(out_force, 1.0 / _TENDON_C1, out=scratch)
         scratch += _TENDON_C3 / _TENDON_C1
         np.log(scratch, out=scratch)
         scratch *= self._len_log_gain
-        np.multiply(data.actuator_length[:18], self._fiber_per_mtu, out=out_length)
+        np.multiply(actuator_length, self._fiber_per_mtu, out=out_length)
         out_length -= self._len_offset
         out_length -= scratch
-        np.multiply(data.actuator_velocity[:18], self._fiber_per_mtu, out=out_velocity)
+        np.multiply(actuator_velocity, self._fiber_per_mtu, out=out_velocity)
 
     def rigid_fiber_length(self, data: mujoco.MjData) -> np.ndarray:
         """Normalized fiber length as MuJoCo's rigid-tendon muscle sees it (no strain correction)."""

@@ -72,6 +72,95 @@ class InitialState:
             raise ValueError(f"unknown initial-state offset coordinate(s): {', '.join(unknown)}")
 
 
+def push_force(pushes: list[Push] | tuple[Push, ...], t: float) -> float:
+    """The total force of the pushes active at time `t` (N)."""
+    return sum(p.force_N for p in pushes if p.active(t))
+
+
+def strength_of(weakness: dict[str, float] | None) -> np.ndarray:
+    """Fmax scale per muscle (MUSCLES order) from {muscle: scale}; ValueError for an unknown muscle."""
+    strength = np.ones(18)
+    for name, scale in (weakness or {}).items():
+        if name not in MUSCLES:
+            raise ValueError(f"unknown muscle {name!r}")
+        strength[MUSCLES.index(name)] = scale
+    return strength
+
+
+def check_kernel(kernel, control_dt: float) -> None:
+    """ValueError unless `kernel` (or None) drives the model's muscles at the control step."""
+    if kernel is not None and tuple(kernel.muscles) != MUSCLES:
+        raise ValueError("the kernel's muscle order differs from the model's")
+    if kernel is not None and abs(kernel.dt - control_dt) > 1e-12:
+        raise ValueError(f"kernel compiled for dt = {kernel.dt} s, walker control step is {control_dt} s")
+
+
+def substeps_of(model: mujoco.MjModel, control_dt: float) -> int:
+    """Physics steps per control step; ValueError unless whole."""
+    substeps = control_dt / model.opt.timestep
+    if abs(substeps - round(substeps)) > 1e-9:
+        raise ValueError("the control step must be a whole number of physics steps")
+    return int(round(substeps))
+
+
+def reset_state(h: H0918, model: mujoco.MjModel, data: mujoco.MjData, init: InitialState, target_speed: float,
+                rng: np.random.Generator | None) -> np.ndarray:
+    """Put `data` in `init`'s walking initial state (noise drawn from `rng`, if any), forward; returns the
+    initial muscle activations (also the controls)."""
+    m, d = model, data
+    mujoco.mj_resetData(m, d)
+    state = h.figures["init_state_H0918Gait10ActA"]
+    q = np.array([state["values"][c] for c in COORDINATES])
+    qd = np.array([state["velocities"][c] for c in COORDINATES])
+    act = np.array([state["activations"][n] for n in MUSCLES])
+    for name, offset in init.offsets.items():
+        q[COORDINATES.index(name)] += offset
+    if rng is not None and (init.position_noise > 0 or init.velocity_noise > 0):
+        noisy = [0] + list(range(3, 9))  # pelvis tilt and the leg angles; never the pelvis translations
+        q[noisy] += rng.normal(0.0, init.position_noise, len(noisy))
+        qd += rng.normal(0.0, init.velocity_noise, 9)
+    if init.swap_legs:  # last, as in the reference gym: the swapped start mirrors the offset start
+        q, qd, act = _swap(COORDINATES, q), _swap(COORDINATES, qd), _swap(MUSCLES, act)
+    qd[1] = target_speed
+    for name, offset in init.velocity_offsets.items():
+        qd[COORDINATES.index(name)] += offset
+    q[1] = 0.0
+    q[2] = 0.0
+    d.qpos[h.qpos_index] = q
+    d.qvel[h.qvel_index] = qd
+    mujoco.mj_kinematics(m, d)
+    # "feet just touching": lift the pelvis until the lowest contact sphere rests on the ground
+    d.qpos[h.ty_q] = -h.lowest_contact_height(d) + init.pelvis_height_offset
+    d.act[:18] = act
+    d.ctrl[:18] = act
+    mujoco.mj_forward(m, d)
+    return act
+
+
+def warning_counts(data: mujoco.MjData) -> list[int]:
+    """How often MuJoCo has warned of each of the bad-state warnings (`_BAD_WARNINGS`)."""
+    return [data.warning[w].number for w in _BAD_WARNINGS]
+
+
+def unstable_error(data: mujoco.MjData, time: float, counts_at_reset) -> str:
+    """Why a walker whose data MuJoCo reset (its time jumped back) stopped, naming the new warnings."""
+    counts = warning_counts(data)
+    names = [w.name for k, w in enumerate(_BAD_WARNINGS) if counts[k] > counts_at_reset[k]]
+    return f"simulation became unstable at t = {time:.3f} s ({', '.join(names) or 'reset'})"
+
+
+def exploded_error(time: float) -> str:
+    return f"simulation exploded at t = {time:.3f} s (non-finite or runaway state)"
+
+
+def fall_reason(h: H0918, data: mujoco.MjData) -> str:
+    """Why a fallen walker fell: which height went below its limit."""
+    com, _ = h.com(data)
+    if com[1] < FALL_COM_HEIGHT:
+        return f"fell: COM height {com[1]:.2f} m < {FALL_COM_HEIGHT} m"
+    return f"fell: torso COM height {h.torso_com_height(data):.2f} m < {FALL_TORSO_HEIGHT} m"
+
+
 def _swap(names: tuple[str, ...], values: np.ndarray) -> np.ndarray:
     index = {n: k for k, n in enumerate(names)}
     out = values.copy()
@@ -95,22 +184,11 @@ class Walker:
         self.model = self.h.model
         self.data = mujoco.MjData(self.model)
         self.kernel = kernel
-        if kernel is not None and tuple(kernel.muscles) != MUSCLES:
-            raise ValueError("the kernel's muscle order differs from the model's")
-        if kernel is not None and abs(kernel.dt - control_dt) > 1e-12:
-            raise ValueError(f"kernel compiled for dt = {kernel.dt} s, walker control step is {control_dt} s")
+        check_kernel(kernel, control_dt)
         self.control_dt = control_dt
-        substeps = control_dt / self.model.opt.timestep
-        if abs(substeps - round(substeps)) > 1e-9:
-            raise ValueError("the control step must be a whole number of physics steps")
-        self.substeps = int(round(substeps))
-        strength = np.ones(18)
-        for name, scale in (weakness or {}).items():
-            if name not in MUSCLES:
-                raise ValueError(f"unknown muscle {name!r}")
-            strength[MUSCLES.index(name)] = scale
-        self.strength = strength
-        self.h.set_strength(strength)
+        self.substeps = substeps_of(self.model, control_dt)
+        self.strength = strength_of(weakness)
+        self.h.set_strength(self.strength)
         self.pushes = list(pushes)
         self.torso = self.h.body["torso"]
         self._com_z = self.h._com_adr + 2
@@ -142,39 +220,13 @@ class Walker:
     def reset(self, init: InitialState | None = None, target_speed: float = 1.2,
               rng: np.random.Generator | None = None) -> None:
         init = init or InitialState()
-        m, d, h = self.model, self.data, self.h
-        mujoco.mj_resetData(m, d)
-        state = h.figures["init_state_H0918Gait10ActA"]
-        q = np.array([state["values"][c] for c in COORDINATES])
-        qd = np.array([state["velocities"][c] for c in COORDINATES])
-        act = np.array([state["activations"][n] for n in MUSCLES])
-        for name, offset in init.offsets.items():
-            q[COORDINATES.index(name)] += offset
-        if rng is not None and (init.position_noise > 0 or init.velocity_noise > 0):
-            noisy = [0] + list(range(3, 9))  # pelvis tilt and the leg angles; never the pelvis translations
-            q[noisy] += rng.normal(0.0, init.position_noise, len(noisy))
-            qd += rng.normal(0.0, init.velocity_noise, 9)
-        if init.swap_legs:  # last, as in the reference gym: the swapped start mirrors the offset start
-            q, qd, act = _swap(COORDINATES, q), _swap(COORDINATES, qd), _swap(MUSCLES, act)
-        qd[1] = target_speed
-        for name, offset in init.velocity_offsets.items():
-            qd[COORDINATES.index(name)] += offset
-        q[1] = 0.0
-        q[2] = 0.0
-        d.qpos[h.qpos_index] = q
-        d.qvel[h.qvel_index] = qd
-        mujoco.mj_kinematics(m, d)
-        # "feet just touching": lift the pelvis until the lowest contact sphere rests on the ground
-        d.qpos[h.ty_q] = -h.lowest_contact_height(d) + init.pelvis_height_offset
-        d.act[:18] = act
-        d.ctrl[:18] = act
-        mujoco.mj_forward(m, d)
+        act = reset_state(self.h, self.model, self.data, init, target_speed, rng)
         self.time = 0.0
         self.control_steps = 0
         self.error = None
         self.excitation[:] = act
         self.prev_excitation[:] = act
-        self._warning_counts[:] = [d.warning[w].number for w in _BAD_WARNINGS]
+        self._warning_counts[:] = warning_counts(self.data)
         if self.kernel is not None:
             self.kernel.reset()
             self.gait.thresholds = GaitThresholds.from_mapping(dict(self.kernel.gait))
@@ -232,7 +284,7 @@ class Walker:
     def _apply_pushes(self) -> None:
         if not self.pushes:
             return
-        force = sum(p.force_N for p in self.pushes if p.active(self.time))
+        force = push_force(self.pushes, self.time)
         self.data.xfrc_applied[self.torso, 0] = -force  # backward (−x) on the torso COM
         self.push_active = force > 0
 
@@ -240,13 +292,11 @@ class Walker:
         d = self.data
         # MuJoCo answers a bad acceleration by resetting the data (time jumps back) and counting a warning
         if d.time < self.time - 1e-6:
-            counts = [d.warning[w].number for w in _BAD_WARNINGS]
-            names = [w.name for k, w in enumerate(_BAD_WARNINGS) if counts[k] > self._warning_counts[k]]
-            self.error = f"simulation became unstable at t = {self.time:.3f} s ({', '.join(names) or 'reset'})"
+            self.error = unstable_error(d, self.time, self._warning_counts)
             return False
         qvel = d.qvel
         if not (np.dot(qvel, qvel) < MAX_ABS_QVEL ** 2 and math.isfinite(d.qpos.sum())):
-            self.error = f"simulation exploded at t = {self.time:.3f} s (non-finite or runaway state)"
+            self.error = exploded_error(self.time)
             return False
         return True
 
@@ -259,10 +309,7 @@ class Walker:
         if self.error:
             return self.error
         if self.fallen():
-            com, _ = self.h.com(self.data)
-            if com[1] < FALL_COM_HEIGHT:
-                return f"fell: COM height {com[1]:.2f} m < {FALL_COM_HEIGHT} m"
-            return f"fell: torso COM height {self.h.torso_com_height(self.data):.2f} m < {FALL_TORSO_HEIGHT} m"
+            return fall_reason(self.h, self.data)
         return "completed"
 
     def com(self) -> tuple[np.ndarray, np.ndarray]:

@@ -289,3 +289,234 @@ def _breakdown(env, clock, number: int) -> Breakdown:
         "reward terms / frame_skip": us(lambda: env._reward_terms(walker.excitation, walker.com()[1]), per_env_step),
         "info dict / frame_skip": us(lambda: env._info({}, *walker.com()), per_env_step),
     })
+
+
+# ---------------------------------------------------------------------------------------------- batched walker
+BATCH_GOAL_N = 16
+BATCH_GOAL = 0.9  # the batched walker at N = 16 against raw stepping of the same N states
+
+
+@dataclass
+class BatchRow:
+    """One batch size: env control steps per second of each loop over the same states."""
+
+    n_envs: int
+    env_steps: int  # env control steps per loop and round (an ended env is not stepped: fewer than calls × N)
+    mean_contacts: float
+    walker_rate: float  # BatchWalker.step
+    raw_rate: float  # mj_step on one MjData per env, replayed
+    rollout_rate: float  # mujoco.rollout over the same states, one thread
+    vs_raw: float = 0.0
+    rollout_vs_raw: float = 0.0
+    vs_walker: float = 0.0  # over one Walker's control-step rate
+
+
+@dataclass
+class BatchBench:
+    topology: str
+    params: str | None
+    clock: str
+    steps: int  # env control steps per loop, round and batch size
+    repeats: int
+    substeps: int
+    control_dt_ms: float
+    machine: dict
+    walker_rate: float  # Walker.control_step, one env, for comparison
+    rows: list[BatchRow]
+    best_n: int  # the batch size with the highest batched-walker throughput
+    ratios: list[Ratio]
+
+
+def measure_batch(topology: str, params: str | None, sizes: list[int], steps: int = 3000, repeats: int = 5,
+                  wall: bool = False, noise: float = 0.01) -> BatchBench:
+    """The batched walker at each batch size N against raw `mj_step` and `mujoco.rollout` of the states it
+    visits, N MjData each, and one `Walker` for comparison. Each loop runs about `steps` env control steps;
+    the envs start from the parameter file's initial state with noise (std `noise`, one seed per env) and
+    restart when they fall (untimed). ValueError for a topology or parameter file the walker refuses."""
+    import mujoco
+
+    import reflexdsl
+    from reflexdsl.envs.batch_walker import BatchWalker
+    from reflexdsl.envs.walker import Walker
+
+    clock = time.perf_counter if wall else time.process_time
+    topo = reflexdsl.load(topology)
+    param_file = reflexdsl.read_params(params, topo) if params is not None else None
+    single = reflexdsl.compile(topo, dt=0.005)
+    extra = {}  # the file's initial state, if it has one
+    if param_file is not None:
+        param_file.apply(single)
+        extra = param_file.extra
+    walker = Walker(single)
+    setups = {}
+    for n in sizes:
+        kernel = reflexdsl.compile(topo, dt=0.005, n_envs=n, per_env_params=True)
+        kernel.set_params(single.params)
+        walkers, init = BatchWalker(kernel), _BatchInit(noise, n, extra)
+        calls = max(1, math.ceil(steps / n))
+        setups[n] = (walkers, init, calls, _BatchStates(walkers, calls, init))
+    best: dict[int, BatchRow] = {}
+    best_walker = 0.0
+    for _ in range(repeats):
+        best_walker = max(best_walker, _single_walker_rate(walker, steps, _BatchInit(noise, 1, extra).state, clock))
+        for n, (walkers, init, calls, states) in setups.items():
+            raw_seconds, contacts = states.replay(clock)
+            rollout_seconds = states.rollout(clock)
+            walker_seconds, env_steps = _batch_loop(walkers, calls, init, clock)
+            row = BatchRow(n, env_steps, contacts / states.env_steps, env_steps / walker_seconds,
+                           states.env_steps / raw_seconds, states.env_steps / rollout_seconds)
+            if n not in best:
+                best[n] = row
+            else:  # best of the rounds, loop by loop
+                b = best[n]
+                b.walker_rate, b.raw_rate = max(b.walker_rate, row.walker_rate), max(b.raw_rate, row.raw_rate)
+                b.rollout_rate = max(b.rollout_rate, row.rollout_rate)
+    for row in best.values():
+        row.vs_raw, row.rollout_vs_raw = row.walker_rate / row.raw_rate, row.rollout_rate / row.raw_rate
+        row.vs_walker = row.walker_rate / best_walker
+    rows = [best[n] for n in sizes]
+    ratios = [Ratio(f"batched walker vs raw at N = {BATCH_GOAL_N}", best[BATCH_GOAL_N].vs_raw, BATCH_GOAL)] \
+        if BATCH_GOAL_N in best else []
+    return BatchBench(topology=topology, params=params, clock="wall-clock" if wall else "process CPU", steps=steps,
+                      repeats=repeats, substeps=walker.substeps, control_dt_ms=walker.control_dt * 1e3,
+                      machine={**describe_machine(), "mujoco": mujoco.__version__, "load": _load_average()},
+                      walker_rate=best_walker, rows=rows, best_n=max(rows, key=lambda r: r.walker_rate).n_envs,
+                      ratios=ratios)
+
+
+class _BatchInit:
+    """The starts of a batch loop: env e draws its initial-state noise from seed e, and restarts from its next
+    draw, so every loop from `start` visits the same states."""
+
+    def __init__(self, noise: float, n_envs: int, extra: dict | None = None):
+        from reflexdsl.envs.env import initial_state_from_extra
+
+        self.state = initial_state_from_extra(extra or {}, position_noise=noise, velocity_noise=noise)
+        self.n_envs = n_envs
+        self.rngs: list = []
+
+    def start(self, walkers) -> None:
+        import numpy as np
+
+        self.rngs = [np.random.default_rng(e) for e in range(self.n_envs)]
+        walkers.reset(inits=self.state, rngs=self.rngs)
+
+    def restart(self, walkers, ended) -> None:
+        index = walkers.env_index(ended)
+        walkers.reset(index, inits=self.state, rngs=[self.rngs[e] for e in index.tolist()])
+
+
+class _BatchStates:
+    """The integration states at the start of each env's control steps in a batch loop, recorded once, and the
+    raw loops that replay them: `mj_step` on one MjData per env, and `mujoco.rollout` on one thread."""
+
+    def __init__(self, walkers, calls: int, init: _BatchInit):
+        import mujoco
+        import numpy as np
+
+        self.models = walkers.models
+        m = self.models[0]
+        spec = self.spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        full, ctrl = mujoco.mjtState.mjSTATE_FULLPHYSICS, mujoco.mjtState.mjSTATE_CTRL
+        self.datas = [mujoco.MjData(model) for model in self.models]
+        self.calls: list[tuple[list[int], np.ndarray]] = []
+        self.rollout_inputs = []
+        init.start(walkers)
+        scratch = mujoco.MjData(m)
+        for _ in range(calls):
+            envs = np.flatnonzero(walkers.active).tolist()
+            n, nstep = len(envs), walkers.substeps
+            states = np.zeros((n, mujoco.mj_stateSize(m, spec)))
+            for k, e in enumerate(envs):
+                mujoco.mj_getState(walkers.models[e], walkers.datas[e], states[k], spec)
+            walkers.step()
+            # rollout takes the physics state, the controls (held over the substeps) and the warm start apart
+            initial, control = np.zeros((n, mujoco.mj_stateSize(m, full))), np.zeros((n, mujoco.mj_stateSize(m, ctrl)))
+            warmstart = np.zeros((n, m.nv))
+            for k, e in enumerate(envs):  # each state with the controls this step held (set after it was read)
+                mujoco.mj_setState(walkers.models[e], scratch, states[k], spec)
+                mujoco.mj_getState(walkers.models[e], walkers.datas[e], control[k], ctrl)
+                mujoco.mj_setState(walkers.models[e], scratch, control[k], ctrl)
+                mujoco.mj_getState(walkers.models[e], scratch, states[k], spec)
+                mujoco.mj_getState(walkers.models[e], scratch, initial[k], full)
+                warmstart[k] = scratch.qacc_warmstart
+            self.calls.append((envs, states))
+            control = np.ascontiguousarray(np.repeat(control[:, None, :], nstep, axis=1))
+            outputs = (np.zeros((n, nstep, initial.shape[1])), np.zeros((n, nstep, m.nsensordata)))
+            self.rollout_inputs.append(([walkers.models[e] for e in envs], (initial, control, warmstart), outputs))
+            if not walkers.active.all():
+                init.restart(walkers, ~walkers.active)
+        self.env_steps = sum(len(envs) for envs, _ in self.calls)
+        self.substeps = walkers.substeps
+        self._rollout_data = mujoco.MjData(m)
+
+    def replay(self, clock) -> tuple[float, int]:
+        """(seconds, contacts summed over env steps) of mj_step over every recorded state, restoring untimed."""
+        import mujoco
+
+        models, datas, spec, n = self.models, self.datas, self.spec, self.substeps
+        t_restore = clock()
+        for envs, states in self.calls:
+            for k, e in enumerate(envs):
+                mujoco.mj_setState(models[e], datas[e], states[k], spec)
+        t_restore = clock() - t_restore
+        contacts = 0
+        t0 = clock()
+        for envs, states in self.calls:
+            for k, e in enumerate(envs):
+                mujoco.mj_setState(models[e], datas[e], states[k], spec)
+                mujoco.mj_step(models[e], datas[e], nstep=n)
+                contacts += datas[e].ncon
+        return clock() - t0 - t_restore, contacts
+
+    def rollout(self, clock) -> float:
+        """Seconds of `mujoco.rollout` over the recorded states, one call per control step of the batch."""
+        import mujoco
+        from mujoco import rollout
+
+        data, ctrl_spec = self._rollout_data, mujoco.mjtState.mjSTATE_CTRL
+        t0 = clock()
+        for models, (initial, control, warmstart), (state, sensordata) in self.rollout_inputs:
+            rollout.rollout(models, data, initial, control, control_spec=ctrl_spec, nstep=self.substeps,
+                            initial_warmstart=warmstart, state=state, sensordata=sensordata, skip_checks=True)
+        return clock() - t0
+
+
+def _batch_loop(walkers, calls: int, init: _BatchInit, clock) -> tuple[float, int]:
+    """(seconds, env steps) of `calls` BatchWalker.step calls from the recorded start; restarts untimed."""
+    init.start(walkers)
+    elapsed = 0.0
+    env_steps = 0
+    for _ in range(calls):
+        env_steps += int(walkers.active.sum())
+        t0 = clock()
+        alive = walkers.step()
+        elapsed += clock() - t0
+        if not alive.all():
+            init.restart(walkers, ~alive)
+    return elapsed, env_steps
+
+
+def _single_walker_rate(walker, steps: int, init, clock) -> float:
+    """Control steps per second of one Walker from the same kind of start (restarting untimed on a fall)."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    walker.reset(init, rng=rng)
+    elapsed = 0.0
+    for _ in range(steps):
+        t0 = clock()
+        alive = walker.control_step()
+        elapsed += clock() - t0
+        if not alive:
+            walker.reset(init, rng=rng)
+    return steps / elapsed
+
+
+def _load_average() -> float | None:
+    import os
+
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:
+        return None

@@ -77,9 +77,11 @@ def load(path: str | os.PathLike) -> Topology:
     return loads(read_source(path), str(path))
 
 
-def compile(topo: Topology, dt: float = 0.005, n_envs: int = 1, residual: list[str] | None = None) -> Kernel:  # noqa: A001
+def compile(topo: Topology, dt: float = 0.005, n_envs: int = 1, residual: list[str] | None = None,  # noqa: A001
+            per_env_params: bool = False) -> Kernel:
     """Lower and build a kernel.  `residual` lists parameter names (any accepted spelling) that replace
-    the file's residual slots, in action order; bad names raise ReflexError (E501–E505)."""
+    the file's residual slots, in action order; bad names raise ReflexError (E501–E505).  `per_env_params`
+    gives every env its own parameter vector, each env's excitations bit-identical to a one-env kernel's."""
     resolved = resolve(topo)
     if residual is not None:
         residual = [r.strip() for r in residual if r.strip()]
@@ -89,7 +91,7 @@ def compile(topo: Topology, dt: float = 0.005, n_envs: int = 1, residual: list[s
     if not (isinstance(dt, int | float) and dt > 0):
         raise ValueError(f"dt must be a positive number of seconds, not {dt!r}")
     plan = lower(resolved, dt=dt, residual=residual)
-    return Kernel(plan, n_envs=n_envs)
+    return Kernel(plan, n_envs=n_envs, per_env_params=per_env_params)
 
 
 def structure_hash(topo: Topology) -> str:

@@ -102,3 +102,67 @@ def test_bench_env_bad_options(capsys, argv, code, message):
     assert main(["bench", "env", *argv]) == code
     out, err = capsys.readouterr()
     assert message in err and "Traceback" not in out + err
+
+
+def test_bench_env_batch_reports_each_batch_size(capsys, topology_path, params_path):
+    code = main(["bench", "env", "--topology", str(topology_path), "--params", str(params_path), "--steps", "40",
+                 "--repeats", "1", "--batch", "1,2,16"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    rows = {}
+    for line in out.splitlines():
+        m = re.match(r"^\s*(\d+)\s+([\d,]+)\s+([\d,]+)\s+([\d,]+)\s+([\d.]+)\s+([\d.]+)\s+([\d.]+)x\s+([\d.]+)$", line)
+        if m:
+            rows[int(m.group(1))] = [float(g.replace(",", "")) for g in m.groups()[1:]]
+    assert sorted(rows) == [1, 2, 16], out
+    for walker, raw, rollout, vs_raw, rollout_vs_raw, _vs_walker, contacts in rows.values():
+        assert vs_raw == pytest.approx(walker / raw, abs=0.01) and rollout_vs_raw == pytest.approx(rollout / raw, abs=0.01)
+        assert 0.5 < contacts < 4
+    verdict = re.search(r"^batched walker vs raw at N = 16 ([\d.]+)x \(goal >= 0\.9x: (met|missed)\); "
+                        r"highest throughput at N = (\d+)$", out, flags=re.M)
+    assert verdict, out
+    assert verdict.group(2) == ("met" if float(verdict.group(1)) >= 0.9 else "missed")
+    assert int(verdict.group(3)) == max(rows, key=lambda n: rows[n][0])
+
+
+def test_bench_env_batch_json(capsys, topology_path, params_path):
+    assert main(["bench", "env", "--topology", str(topology_path), "--params", str(params_path), "--steps", "20",
+                 "--repeats", "1", "--batch", "3", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["bench"] == "env --batch" and report["ratios"] == []  # no N = 16: no verdict
+    (row,) = report["rows"]
+    assert row["n_envs"] == 3 and row["env_steps"] >= 20 and row["vs_raw"] == row["walker_rate"] / row["raw_rate"]
+    assert report["best_n"] == 3 and report["walker_rate"] > 0
+
+
+def test_batch_states_replay_the_batched_walkers_steps(topology_path, params_path):
+    """The raw loop of `--batch` steps exactly the states and controls the batched walker visits."""
+    import mujoco
+
+    import reflexdsl
+    from reflexdsl.envs.batch_walker import BatchWalker
+
+    topo = reflexdsl.load(topology_path)
+    kernel = reflexdsl.compile(topo, dt=0.005, n_envs=2, per_env_params=True)
+    reflexdsl.read_params(params_path, topo).apply(kernel)
+    walkers = BatchWalker(kernel)
+    states = bench._BatchStates(walkers, 30, bench._BatchInit(0.01, 2))
+    m, d = walkers.models[0], mujoco.MjData(walkers.models[0])
+    qpos = mujoco.mjtState.mjSTATE_QPOS
+    stepped, recorded = (np.zeros(mujoco.mj_stateSize(m, qpos)) for _ in range(2))
+    for k in (0, 10, 28):
+        (envs, now), (later_envs, later) = states.calls[k], states.calls[k + 1]
+        for i, e in enumerate(envs):
+            mujoco.mj_setState(m, d, now[i], states.spec)
+            mujoco.mj_step(m, d, nstep=5)
+            mujoco.mj_getState(m, d, stepped, qpos)
+            mujoco.mj_setState(m, d, later[later_envs.index(e)], states.spec)
+            mujoco.mj_getState(m, d, recorded, qpos)
+            np.testing.assert_array_equal(stepped, recorded)
+
+
+@pytest.mark.parametrize("value", ["0", "a,b", "4,4", ""])
+def test_bench_env_batch_bad_sizes(capsys, value):
+    assert main(["bench", "env", "--batch", value]) == 2
+    out, err = capsys.readouterr()
+    assert "--batch must list distinct positive batch sizes" in err and "Traceback" not in out + err

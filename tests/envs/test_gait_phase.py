@@ -1,9 +1,19 @@
 """The gait state machine against the transitions of docs/MODEL.md, "The gait state machine"."""
 
+import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from reflexdsl.envs.gait_phase import GaitPhase, GaitStateMachine, GaitThresholds
+from reflexdsl.envs.gait_phase import (
+    N_CODES,
+    SIGNALS,
+    TRANSITIONS,
+    GaitPhase,
+    GaitPhases,
+    GaitStateMachine,
+    GaitThresholds,
+    next_phase,
+)
 
 P = GaitPhase
 
@@ -87,3 +97,38 @@ def test_the_thresholds_are_the_languages_gait_settings_with_its_defaults():
     fields = {f.name: f.default for f in dataclasses.fields(GaitThresholds)}
     assert tuple(fields) == GAIT_SETTINGS
     assert {k: v for k, v in fields.items() if v is not None} == GAIT_DEFAULTS  # swing follows stance (None)
+
+
+finite = st.floats(-1.0, 2.0, allow_nan=False)
+
+
+@given(thresholds=st.lists(st.tuples(st.floats(0.05, 0.4), st.one_of(st.none(), st.floats(0.0, 0.3)),
+                                     st.floats(-0.2, 0.2), st.floats(-0.4, 0.0), st.floats(-0.2, 0.3)),
+                           min_size=1, max_size=4),
+       steps=st.lists(st.lists(st.tuples(finite, finite, finite, finite), min_size=4, max_size=4),
+                      min_size=1, max_size=12),
+       mask_bits=st.integers(0, 15))
+def test_the_batched_machine_takes_each_env_through_the_same_phases(thresholds, steps, mask_bits):
+    """GaitPhases over n envs == one GaitStateMachine per env, step by step (only the masked envs advance)."""
+    n = len(thresholds)
+    machines, batch = [], GaitPhases(n, 0.826)
+    for e, (stance, swing, late, liftoff, landing) in enumerate(thresholds):
+        t = GaitThresholds(stance_load_threshold=stance, swing_load_threshold=swing, late_stance_threshold=late,
+                           liftoff_threshold=liftoff, landing_threshold=landing)
+        machines.append(GaitStateMachine(t, 0.826))
+        batch.set_thresholds(e, t)
+    mask = np.array([bool(mask_bits >> e & 1) for e in range(n)])
+    for rows in steps:
+        inputs = np.array(rows[:n])  # (n, 4): load r, load l, sag r, sag l
+        batch.update(inputs[:, :2].copy(), inputs[:, 2:].copy(), mask)
+        for e, m in enumerate(machines):
+            if mask[e]:
+                m.update(tuple(inputs[e, :2]), tuple(inputs[e, 2:]))
+            assert batch.phase[e].tolist() == [int(p) for p in m.phase]
+
+
+def test_the_transition_table_is_next_phase():
+    for phase in P:
+        for code in range(N_CODES):
+            signals = [bool(code >> k & 1) for k in range(len(SIGNALS))]
+            assert TRANSITIONS[phase][code] == next_phase(phase, *signals)

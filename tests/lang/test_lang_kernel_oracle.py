@@ -83,3 +83,61 @@ def test_kernel_matches_interpreter(oracle_topologies, shipped, variant, seed, n
         got = kernel.step(sensors, phase, residual).copy()
         want = oracle.step(sensors, phase, residual)
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("variant", ["", "_per_leg"])
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**32 - 1), n_envs=st.sampled_from([1, 2, 5]), override=st.booleans(),
+       n_steps=st.integers(1, 16), use_residual=st.sampled_from(["none", "always", "sometimes"]))
+def test_per_env_kernel_equals_one_env_kernels_bit_for_bit(oracle_topologies, shipped, variant, seed, n_envs,
+                                                          override, n_steps, use_residual):
+    """per_env_params: each env's excitations are those of a one-env kernel with its parameters, exactly
+    (np.array_equal), through resets, residual actions and parameters changed between steps."""
+    name = shipped + variant
+    topo = oracle_topologies[name]
+    slots = OVERRIDES[name] if override else None
+    rng = np.random.default_rng(seed)
+    batch = reflexdsl.compile(topo, dt=0.005, n_envs=n_envs, residual=slots, per_env_params=True)
+    singles = [reflexdsl.compile(topo, dt=0.005, residual=slots) for _ in range(n_envs)]
+    params = rng.uniform(batch.param_lower, batch.param_upper, (n_envs, len(batch.param_names)))
+    batch.set_params(params)
+    for kernel, p in zip(singles, params, strict=True):
+        kernel.params = p
+    k = len(batch.residual_names)
+    for step in range(n_steps):
+        if step and rng.random() < 0.15:
+            mask = rng.random(n_envs) < 0.5
+            batch.reset(mask)
+            for e in np.flatnonzero(mask):
+                singles[e].reset()
+        if step and rng.random() < 0.15:
+            e = int(rng.integers(n_envs))
+            p = rng.uniform(batch.param_lower, batch.param_upper)
+            batch.set_params(p, envs=e)
+            singles[e].params = p
+        sensors = _sensors(rng, n_envs)
+        phase = rng.integers(0, 5, (n_envs, 2))
+        residual = None
+        if k and (use_residual == "always" or (use_residual == "sometimes" and rng.random() < 0.5)):
+            residual = rng.uniform(-1.0, 1.0, (n_envs, k))
+        got = batch.step(sensors, phase, residual).copy()
+        for e, kernel in enumerate(singles):
+            one = {key: value[e:e + 1] for key, value in sensors.items()}
+            want = kernel.step(one, phase[e:e + 1], None if residual is None else residual[e:e + 1])
+            assert np.array_equal(got[e], want[0]), (name, e, step)
+
+
+def test_step_envs_rejects_only_the_envs_with_non_finite_inputs(oracle_topologies):
+    topo = oracle_topologies["h0918_rs2"]
+    kernel = reflexdsl.compile(topo, dt=0.005, n_envs=3, per_env_params=True)
+    rng = np.random.default_rng(0)
+    sensors, phase = _sensors(rng, 3), rng.integers(0, 5, (3, 2))
+    residual = np.zeros((3, len(kernel.residual_names)))
+    residual[2, 1] = np.inf
+    sensors["force"][0, :] = np.nan
+    u, rejected = kernel.step_envs(sensors, phase, residual)
+    assert rejected == {0: "a non-finite sensor reading reached the excitations (NaN)",
+                        2: "the residual action is not finite (NaN or ±inf)"}
+    assert np.isfinite(u[1]).all()
+    with pytest.raises(reflexdsl.NonFiniteInput, match="the residual action is not finite"):
+        kernel.step(sensors, phase, residual)

@@ -31,6 +31,9 @@ def register(subparsers) -> None:
                    help="time with the wall clock instead of this process's CPU time (use on an idle machine)")
     p.add_argument("--breakdown", action="store_true",
                    help="also time each piece of a control step in isolation (timeit, on a mid-walk state)")
+    p.add_argument("--batch", default=None, metavar="N,N,...",
+                   help="instead, the batched walker (BatchWalker) at each batch size, beside raw mj_step and "
+                        "mujoco.rollout of the same N states; --steps then counts env control steps per loop")
     add_json_option(p)
     p.set_defaults(func=run)
 
@@ -53,8 +56,20 @@ def _params(args) -> str | None:
     return params
 
 
+def _batch_sizes(text: str) -> list[int]:
+    try:
+        sizes = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        sizes = []
+    if not sizes or min(sizes) < 1 or len(set(sizes)) != len(sizes):
+        raise UserError(f"--batch must list distinct positive batch sizes, like 1,4,16,32; got {text!r}")
+    return sizes
+
+
 def run(args) -> int:
     params = _params(args)
+    if args.batch is not None:
+        return _run_batch(args, params, _batch_sizes(args.batch))
     try:
         result = bench.measure_env(args.topology, params, args.steps, args.repeats, args.action, args.wall,
                                    breakdown=args.breakdown, profile_rows=args.profile)
@@ -95,3 +110,31 @@ def _print_breakdown(breakdown: bench.Breakdown, raw_rate: float) -> None:
     print(f"  {'sum of the controller-side pieces':<40}{sum(breakdown.pieces_us.values()):>8.1f}  "
           f"(=> at most {breakdown.best_ratio:.2f}x raw, were nothing else to cost)")
     print(f"  the raw loop above: {1e6 / raw_rate:.1f} us per control step")
+
+
+def _run_batch(args, params: str | None, sizes: list[int]) -> int:
+    try:
+        result = bench.measure_batch(args.topology, params, sizes, args.steps, args.repeats, args.wall)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    if args.json:
+        print_json("env --batch", result)
+        return 0
+    print(f"reflexdsl bench env --batch: {result.topology}" + (f"  params {result.params}" if result.params else ""))
+    print(machine_line(result.machine) + (f"; load average {result.machine['load']}" if result.machine.get("load")
+                                          is not None else ""))
+    print(f"{result.substeps} physics steps per {result.control_dt_ms:g} ms control step; about {result.steps} env "
+          f"control steps per loop and batch size, best of {result.repeats}; {result.clock} time")
+    print(f"one Walker (one env per call): {result.walker_rate:,.0f} control steps/s")
+    print()
+    print(f"{'N':>4}{'batched walker':>16}{'raw mj_step':>13}{'rollout':>10}{'walker/raw':>12}{'rollout/raw':>13}"
+          f"{'vs Walker':>11}{'contacts':>10}")
+    for row in result.rows:
+        print(f"{row.n_envs:>4}{row.walker_rate:>16,.0f}{row.raw_rate:>13,.0f}{row.rollout_rate:>10,.0f}"
+              f"{row.vs_raw:>12.2f}{row.rollout_vs_raw:>13.2f}{row.vs_walker:>10.2f}x{row.mean_contacts:>10.2f}")
+    print("(env control steps/s; raw: mj_step on one MjData per env, replayed; rollout: mujoco.rollout, one thread, "
+          "the same states)")
+    print()
+    verdicts = [f"{r.name} {r.value:.2f}x (goal >= {r.goal:g}x: {'met' if r.met else 'missed'})" for r in result.ratios]
+    print("; ".join([*verdicts, f"highest throughput at N = {result.best_n}"]))
+    return 0

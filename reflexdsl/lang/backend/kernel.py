@@ -12,6 +12,12 @@ layout is one module holding its namespace and its generated source: single.py a
 
 The returned array is a buffer owned by the kernel and overwritten by the next `step`: copy it to keep it.
 For n_envs > 1 it is the transposed view of a (muscles, n_envs) buffer, not C-contiguous.
+
+    kernel = reflexdsl.compile(topo, dt=0.005, n_envs=16, per_env_params=True)
+    kernel.set_params(vectors)                             # (n_envs, n_params): one parameter vector per env
+
+With `per_env_params` every env has its own parameters (replicas.py): each env's excitations are then
+bit-identical to a one-env kernel's with that env's parameters, which the batched walker relies on.
 """
 
 from __future__ import annotations
@@ -24,11 +30,16 @@ import numpy as np
 from reflexdsl.lang.backend.batch import Batch
 from reflexdsl.lang.backend.layout import Shared
 from reflexdsl.lang.backend.plan import KernelPlan
+from reflexdsl.lang.backend.replicas import Replicas
 from reflexdsl.lang.backend.single import SingleEnv
 
 
 class NonFiniteInput(ValueError):
     """`Kernel.step` was given a non-finite residual action, or a non-finite sensor reading reached the output."""
+
+
+NONFINITE_RESIDUAL = "the residual action is not finite (NaN or ±inf)"
+NONFINITE_OUTPUT = "a non-finite sensor reading reached the excitations (NaN)"
 
 
 def _checked(raw):
@@ -50,10 +61,10 @@ def _checked(raw):
             if type(residual) is not ndarray:
                 residual = asarray(residual, dtype=float)
             if not isfinite(residual.sum()):
-                raise NonFiniteInput("the residual action is not finite (NaN or ±inf)")
+                raise NonFiniteInput(NONFINITE_RESIDUAL)
         u = raw(sensors, phase, residual)
         if isnan(u.sum()):
-            raise NonFiniteInput("a non-finite sensor reading reached the excitations (NaN)")
+            raise NonFiniteInput(NONFINITE_OUTPUT)
         return u
 
     step.__doc__ = raw.__doc__
@@ -62,11 +73,12 @@ def _checked(raw):
 
 
 class Kernel:
-    def __init__(self, plan: KernelPlan, n_envs: int = 1):
+    def __init__(self, plan: KernelPlan, n_envs: int = 1, per_env_params: bool = False):
         if int(n_envs) != n_envs or n_envs < 1:
             raise ValueError(f"n_envs must be a positive integer, not {n_envs!r}")
         self.plan = plan
         self.n_envs = int(n_envs)
+        self.per_env_params = bool(per_env_params)
         self.dt = plan.dt
         self.muscles = plan.muscles
         self.dofs = plan.dofs
@@ -82,9 +94,10 @@ class Kernel:
         self.sensor_keys = tuple(k for k in plan.channels if k != "one")
         self.diagnostics = list(plan.diagnostics)
         self._slot_index = np.array([plan.table.index[p] for p in plan.residual_params], dtype=np.intp)
-        self._params = np.array([s.value for s in specs], dtype=float)
+        nominal = np.array([s.value for s in specs], dtype=float)
+        self._params = np.tile(nominal, (self.n_envs, 1)) if self.per_env_params else nominal
         self._build()
-        self.params = self._params.copy()
+        self.set_params(nominal)
 
     def _build(self) -> None:
         """The layout's namespace and step source; the source is exec'd once, with the namespace as globals."""
@@ -92,7 +105,9 @@ class Kernel:
         self._shared = Shared(plan, self.n_envs, self._slot_index, self.residual_names, self.residual_scale)
         self._fresh = self._shared.fresh
         self._state = self._shared.state
-        if self.n_envs == 1:
+        if self.per_env_params:
+            self._layout = Replicas(plan, self._shared, self.sensor_keys, self.n_envs)
+        elif self.n_envs == 1:
             self._layout = SingleEnv(plan, self._shared, self.sensor_keys)
         else:
             self._layout = Batch(plan, self._shared, self.sensor_keys, self.n_envs)
@@ -101,49 +116,83 @@ class Kernel:
         code = compile(self.source, f"<reflexdsl kernel {plan.name}>", "exec")
         exec(code, self._ns)
         self.step = _checked(self._ns["step"])
+        self._raw_step = self._ns["step"]
 
     # ---- parameters ---------------------------------------------------------------------------------
     @property
     def params(self) -> np.ndarray:
-        """The parameter vector (read-only view; assign a whole new vector to change it)."""
+        """The parameter vector, (n_params,), or one per env, (n_envs, n_params), with `per_env_params`
+        (a read-only view; assign a whole new array, or use `set_params`, to change it)."""
         view = self._params.view()
         view.flags.writeable = False
         return view
 
     @params.setter
     def params(self, values) -> None:
+        self.set_params(values)
+
+    def set_params(self, values, envs=None) -> None:
+        """Assign parameters. Without `per_env_params`: one vector (n_params,) for every env. With it: one
+        vector for all selected envs or one row per selected env, (len(envs), n_params); `envs` is None
+        (every env), an env index, an index array or a bool mask (n_envs,)."""
+        n = self._params.shape[-1]
         v = np.asarray(values, dtype=float)
-        if v.shape != self._params.shape:
-            raise ValueError(f"params must have shape {self._params.shape}, not {v.shape}")
+        if not self.per_env_params:
+            if envs is not None:
+                raise ValueError("this kernel shares one parameter vector between its envs; compile it with "
+                                 "per_env_params=True to give each env its own")
+            if v.shape != (n,):
+                raise ValueError(f"params must have shape {(n,)}, not {v.shape}")
+            if not np.all(np.isfinite(v)):
+                raise ValueError("params must be finite numbers")
+            self._params[:] = v
+            ext = self.plan.extended(self._params)
+            self._shared.set_windows(ext)
+            self._layout.set_params(ext)
+            return
+        index = self.env_index(envs)
+        if v.shape == (n,):
+            v = np.broadcast_to(v, (len(index), n))
+        if v.shape != (len(index), n):
+            raise ValueError(f"params must have shape {(n,)} or {(len(index), n)} (one row per selected env), "
+                             f"not {v.shape}")
         if not np.all(np.isfinite(v)):
             raise ValueError("params must be finite numbers")
-        self._params[:] = v
-        ext = self.plan.extended(self._params)
-        self._shared.set_windows(ext)
-        self._layout.set_params(ext)
+        for e, row in zip(index.tolist(), v, strict=True):
+            self._params[e] = row
+            self._layout.set_params(self.plan.extended(self._params[e]), e)
+
+    def env_index(self, envs=None) -> np.ndarray:
+        """The env indices that `envs` selects: None (all), an index, an index array or a bool mask (n_envs,);
+        ValueError for anything else."""
+        if envs is None:
+            return np.arange(self.n_envs)
+        return select_envs(envs, self.n_envs)
 
     def param_index(self, name: str) -> int:
         """Index in `params` of a parameter named canonically, readably or by its SCONE label."""
         return self.plan.table.resolve(name)
 
     def set_param(self, name: str, value: float) -> None:
+        """One parameter, in every env."""
         p = self._params.copy()
-        p[self.param_index(name)] = value
+        p[..., self.param_index(name)] = value
         self.params = p
 
     @property
     def residual_nominal(self) -> np.ndarray:
-        return self._params[self._slot_index].copy()
+        return self._params[..., self._slot_index].copy()
 
     @property
-    def gait(self) -> dict[str, float]:
-        """Gait state machine settings, current values (tunable ones follow `params`)."""
-        out: dict[str, float] = {}
+    def gait(self) -> dict:
+        """Gait state machine settings, current values (tunable ones follow `params`): floats, or with
+        `per_env_params` one value per env, (n_envs,) arrays."""
+        out: dict = {}
         for name, (kind, v) in self.plan.gait.items():
             if kind == "param":
-                out[name] = float(self._params[int(v)])
+                out[name] = self._params[:, int(v)].copy() if self.per_env_params else float(self._params[int(v)])
             elif kind == "value":
-                out[name] = float(v)
+                out[name] = np.full(self.n_envs, float(v)) if self.per_env_params else float(v)
         for name, (kind, v) in self.plan.gait.items():
             if kind == "follows":
                 out[name] = out[str(v)]
@@ -162,11 +211,51 @@ class Kernel:
             self._fresh |= m
         self._state[1] = int(self._fresh.any())
 
+    def step_envs(self, sensors: Mapping[str, np.ndarray], phase: np.ndarray, residual=None
+                  ) -> tuple[np.ndarray, dict[int, str]]:
+        """`step` with the NaN policy applied env by env, for callers that end one env's episode and go on
+        with the others (the batched walker): returns the excitations and {env: why} for the envs whose step
+        was rejected, with the messages NonFiniteInput would carry.  A non-finite residual row is replaced by
+        zeros (its env's step is rejected, the others run as usual); a NaN output row rejects its env.  The
+        rejected envs' rows are meaningless.  Shapes and phases are checked as by `step`."""
+        rejected: dict[int, str] = {}
+        if residual is not None:
+            if type(residual) is not np.ndarray:
+                residual = np.asarray(residual, dtype=float)
+            if not math.isfinite(residual.sum()) and residual.ndim == 2 and len(residual) == self.n_envs:
+                bad = ~np.isfinite(residual).all(axis=1)
+                rejected = dict.fromkeys(np.flatnonzero(bad).tolist(), NONFINITE_RESIDUAL)
+                residual = np.where(bad[:, None], 0.0, residual)
+        u = self._raw_step(sensors, phase, residual)
+        if math.isnan(np.add.reduce(u, axis=None)):
+            for e in np.flatnonzero(np.isnan(u).any(axis=1)).tolist():
+                rejected.setdefault(e, NONFINITE_OUTPUT)
+        return u, rejected
+
     def step(self, sensors: Mapping[str, np.ndarray], phase: np.ndarray, residual=None) -> np.ndarray:  # noqa: D401
         """Replaced per instance by the generated step function (see `source`), wrapped in the NaN policy
         (`_checked`): a non-finite residual action, or a NaN reaching the excitations, raises NonFiniteInput."""
         raise NotImplementedError  # pragma: no cover
 
     def __repr__(self) -> str:
-        return (f"Kernel({self.plan.name!r}, n_envs={self.n_envs}, dt={self.dt}, muscles={len(self.muscles)}, "
+        per_env = ", per_env_params=True" if self.per_env_params else ""
+        return (f"Kernel({self.plan.name!r}, n_envs={self.n_envs}{per_env}, dt={self.dt}, muscles={len(self.muscles)}, "
                 f"params={len(self.param_names)}, terms={len(self.plan.terms)}, slots={self.residual_names})")
+
+
+def select_envs(envs, n_envs: int) -> np.ndarray:
+    """Env indices from an index, an index array or a bool mask of shape (n_envs,); ValueError otherwise."""
+    a = np.asarray(envs)
+    if a.dtype == bool:
+        if a.shape != (n_envs,):
+            raise ValueError(f"an env mask must have shape ({n_envs},), not {a.shape}")
+        return np.flatnonzero(a)
+    if a.ndim > 1 or not np.issubdtype(a.dtype, np.integer):
+        raise ValueError(f"envs must be an env index, an index array or a bool mask of shape ({n_envs},), "
+                         f"not {envs!r}")
+    index = a.reshape(-1).astype(np.intp)
+    if len(index) and (index.min() < 0 or index.max() >= n_envs):
+        raise ValueError(f"env index out of range 0..{n_envs - 1}: {index.tolist()}")
+    if len(np.unique(index)) != len(index):
+        raise ValueError(f"env indices repeat: {index.tolist()}")
+    return index

@@ -18,7 +18,7 @@ from reflexdsl.lang.backend.layout import (
     step_function,
     window_prologue,
 )
-from reflexdsl.lang.backend.plan import N_PHASES, KernelPlan
+from reflexdsl.lang.backend.plan import N_PHASES, KernelPlan, Term
 
 
 def push_name(key: str) -> str:
@@ -31,18 +31,38 @@ def window_columns_name(wi: int) -> str:
     return f"wcols_{wi}"
 
 
+def ordered_terms(plan: KernelPlan) -> list[Term]:
+    """The plan's terms, clipped ones first (so clipping is one slice), otherwise in plan order."""
+    order = sorted(range(len(plan.terms)), key=lambda i: (not plan.terms[i].clip, i))
+    return [plan.terms[i] for i in order]
+
+
+def incidence_by_phase(plan: KernelPlan, terms: list[Term]) -> np.ndarray:
+    """[pr * 5 + pl, term, muscle]: 1 where the term adds onto the muscle and its group is active in
+    its leg's phase (pr right, pl left)."""
+    T, M = len(terms), len(plan.muscles)
+    incidence = np.zeros((T, M))
+    for i, t in enumerate(terms):
+        incidence[i, t.target] = 1.0
+    phase_mask = np.zeros((N_PHASES * N_PHASES, T))
+    for pr in range(N_PHASES):
+        for pl in range(N_PHASES):
+            for i, t in enumerate(terms):
+                phase_mask[pr * N_PHASES + pl, i] = float(plan.group_phases[t.group, pr if t.leg == 0 else pl])
+    return incidence[None, :, :] * phase_mask[:, :, None]
+
+
 class SingleEnv:
     def __init__(self, plan: KernelPlan, shared: Shared, sensor_keys: tuple[str, ...]):
         self.plan = plan
         self.shared = shared
         k, slot_of = shared.k, shared.slot_of
-        order = sorted(range(len(plan.terms)), key=lambda i: (not plan.terms[i].clip, i))
-        terms = [plan.terms[i] for i in order]
+        terms = ordered_terms(plan)
         self.terms = terms
         T, W, M, L, C = len(terms), len(plan.windows), len(plan.muscles), plan.history, plan.n_channels
         self.gain_idx = np.array([t.gain for t in terms], dtype=np.intp)
         self.thr_idx = np.array([t.threshold for t in terms], dtype=np.intp)
-        self.incidence_by_phase = self._incidence_by_phase(terms)
+        self.incidence_by_phase = incidence_by_phase(plan, terms)
         reads = [(t.delay_steps, t.channel) for t in terms]
         reads += [(w.delay_steps, w.pos_channel) for w in plan.windows]
         reads += [(w.delay_steps, w.vel_channel) for w in plan.windows]
@@ -90,21 +110,6 @@ class SingleEnv:
         self.source = header(plan, 1, k) + step_function(self._body(
             sensor_keys, n_terms=T, n_windows=W, n_slots=k, n_clip=n_clip, has_thr_slots=bool(self.t_cols),
             has_gain_slots=bool(self.g_cols)))
-
-    def _incidence_by_phase(self, terms) -> np.ndarray:
-        """[pr * 5 + pl, term, muscle]: 1 where the term adds onto the muscle and its group is active in
-        its leg's phase (pr right, pl left)."""
-        plan = self.plan
-        T, M = len(terms), len(plan.muscles)
-        incidence = np.zeros((T, M))
-        for i, t in enumerate(terms):
-            incidence[i, t.target] = 1.0
-        phase_mask = np.zeros((N_PHASES * N_PHASES, T))
-        for pr in range(N_PHASES):
-            for pl in range(N_PHASES):
-                for i, t in enumerate(terms):
-                    phase_mask[pr * N_PHASES + pl, i] = float(plan.group_phases[t.group, pr if t.leg == 0 else pl])
-        return incidence[None, :, :] * phase_mask[:, :, None]
 
     @staticmethod
     def _body(sensor_keys, *, n_terms: int, n_windows: int, n_slots: int, n_clip: int, has_thr_slots: bool,
