@@ -331,6 +331,13 @@ class BatchWalker:
         np.copyto(self.phase, g.phase, where=self._active_rows)
 
     # ------------------------------------------------------------------ readings
+    def reading(self, name: str) -> np.ndarray:
+        """One MjData field (one of READ_FIELDS) as last read for every env, (n_envs, width): a view that each
+        step updates in place (for an env that ended, its last healthy reading)."""
+        if name not in READ_FIELDS:
+            raise ValueError(f"unknown reading {name!r}; the batched walker reads {', '.join(READ_FIELDS)}")
+        return self.readings[:, self._columns[name]]
+
     def fallen(self) -> np.ndarray:
         """Walker.fallen for every env, from its last readings, (n_envs,) bool."""
         heights = self.readings[:, self._fall_columns]  # (n_envs, 2): COM height, torso COM height

@@ -137,13 +137,13 @@ def run(args) -> int:
 
 
 def _walk(kernel, extra: dict, speed: float, duration: float):
-    from reflexdsl.envs.walker import Walker
+    from reflexdsl.envs.batch_walker import BatchWalker
     from reflexdsl.optimize.objective import EpisodeSettings, initial_states, run_episode
 
     settings = EpisodeSettings(target_speed=speed, duration_s=duration, n_initial_states=1)
     offsets = dict(extra.get("init_offsets", {}))
     init = initial_states(settings, offsets, float(extra.get("pelvis_height_offset", 0.0)))[0]
-    episode = run_episode(Walker(kernel), init, settings, keep_inputs=True)
+    episode = run_episode(BatchWalker(kernel), init, settings, keep_inputs=True)
     meta = {"speed_target": speed, "duration_s": duration, "walked_s": episode["time"],
             "survived": episode["survived"], "mean_speed": episode["speed"]}
     return episode["inputs"], meta

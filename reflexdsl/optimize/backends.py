@@ -23,13 +23,20 @@ def _init_worker(topology_text: str, topology_name: str, settings: EpisodeSettin
     _worker_evaluator = Evaluator(topology_text, topology_name, settings, names)
 
 
-def _evaluate(job: tuple[np.ndarray, int]) -> dict:
+def _evaluate(job: tuple[list[np.ndarray], int]) -> list[dict]:
     assert _worker_evaluator is not None
-    return _worker_evaluator(*job)
+    return _worker_evaluator.evaluate_many(*job)
+
+
+def _shares(xs: list, parts: int) -> list[list]:
+    """`xs` in `parts` contiguous runs of near-equal length (none empty), in order."""
+    bounds = np.linspace(0, len(xs), min(parts, len(xs)) + 1).round().astype(int)
+    return [xs[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
 
 class LocalBackend:
-    """A process pool; with workers = 1 candidates are scored in this process (no pickling, easy to debug)."""
+    """A process pool; each worker scores a contiguous share of the population in one batch of walkers. With
+    workers = 1 candidates are scored in this process (no pickling, easy to debug)."""
 
     def __init__(self, topology_text: str, topology_name: str, settings: EpisodeSettings, names: list[str],
                  workers: int):
@@ -44,8 +51,10 @@ class LocalBackend:
 
     def map(self, xs: list[np.ndarray], generation: int = 0) -> list[dict]:
         if self._pool is None:
-            return [self._evaluator(x, generation) for x in xs]
-        return self._pool.map(_evaluate, [(x, generation) for x in xs], chunksize=1)
+            return self._evaluator.evaluate_many(xs, generation)
+        shares = self._pool.map(_evaluate, [(share, generation) for share in _shares(xs, self.workers)],
+                                chunksize=1)
+        return [result for share in shares for result in share]
 
     def close(self) -> None:
         if self._pool is not None:
@@ -75,7 +84,9 @@ class RayBackend:
         from ray.util import ActorPool
 
         pool = ActorPool(self.actors)
-        return list(pool.map(lambda actor, x: actor.__call__.remote(x, generation), xs))
+        shares = pool.map(lambda actor, share: actor.evaluate_many.remote(share, generation),
+                          _shares(xs, len(self.actors)))
+        return [result for share in shares for result in share]
 
     def close(self) -> None:
         for actor in self.actors:

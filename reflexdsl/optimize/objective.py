@@ -181,135 +181,219 @@ def perturbed_episodes(settings: EpisodeSettings, offsets: dict[str, float], pel
     return out
 
 
-def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPerturbation | None = None,
-                keep_inputs: bool = False) -> dict:
-    """Simulate one episode and return its cost terms and summary.  The kernel's inputs per control step
-    (sensors, phases, residual actions) are recorded when the slot-activity term needs them, and returned as
-    "inputs" with `keep_inputs`."""
+@dataclass
+class EpisodeJob:
+    """One episode of a candidate: its kernel parameters, start, length and slot perturbation (None: a = 0)."""
+
+    params: np.ndarray
+    init: object  # reflexdsl.envs.walker.InitialState
+    duration_s: float
+    perturbation: SlotPerturbation | None = None
+
+
+def candidate_jobs(space: SearchSpace, settings: EpisodeSettings, x: np.ndarray, generation: int,
+                   n_slots: int) -> tuple[list[EpisodeJob], int]:
+    """A candidate's episodes: the plain starts, then the perturbed ones; and how many are plain."""
+    params, offsets, height = space.split(x)
+    jobs = [EpisodeJob(params, init, settings.duration_s) for init in initial_states(settings, offsets, height)]
+    perturbed_s = settings.perturbed_duration_s if settings.perturbed_duration_s is not None else settings.duration_s
+    jobs += [EpisodeJob(params, init, perturbed_s, perturbation)
+             for init, perturbation in perturbed_episodes(settings, offsets, height, n_slots, generation)]
+    return jobs, len(initial_states(settings, offsets, height))
+
+
+def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, keep_inputs: bool = False) -> list[dict]:
+    """Simulate `jobs` (at most `walkers.n_envs`) side by side on a BatchWalker, one env each, and return each
+    one's cost terms and summary. Every env's episode, and the cost accumulated along it, is the one a lone
+    walker would give: the trajectories are BatchWalker's (bit-identical to Walker's) and every sum runs over
+    one env's values in time order. The kernel's inputs per control step (sensors, phases, residual actions) are
+    recorded when the slot-activity term needs them, and returned as "inputs" with `keep_inputs`."""
     w = settings.weights
-    walker.reset(init, settings.target_speed)
-    duration_s = settings.duration_s
-    if perturbation is not None and settings.perturbed_duration_s is not None:
-        duration_s = settings.perturbed_duration_s
-    n_steps = int(round(duration_s / walker.control_dt))
-    kernel = walker.kernel
+    n_jobs = len(jobs)
+    if not 0 < n_jobs <= walkers.n_envs:
+        raise ValueError(f"{n_jobs} episodes for a batch of {walkers.n_envs} walkers")
+    kernel, h, dt = walkers.kernel, walkers.h, walkers.control_dt
     n_slots = len(kernel.residual_names)
-    actions = (perturbation.actions(n_steps, n_slots, walker.control_dt, settings.slot_ou_tau_s)
-               if perturbation is not None else None)
+    envs = np.arange(n_jobs)
+    for e, job in enumerate(jobs):
+        if kernel.per_env_params:
+            kernel.set_params(job.params, envs=[e])
+        else:
+            kernel.set_params(job.params)
+    walkers.active[n_jobs:] = False  # envs this batch leaves unused are not stepped
+    walkers.reset(envs, [job.init for job in jobs], settings.target_speed)
+    n_steps = np.array([int(round(job.duration_s / dt)) for job in jobs])
+    max_steps = int(n_steps.max())
+    actions = [job.perturbation.actions(n, n_slots, dt, settings.slot_ou_tau_s) if job.perturbation else None
+               for job, n in zip(jobs, n_steps, strict=True)]
+    perturbed = [e for e, a in enumerate(actions) if a is not None]
+    residual = np.zeros((walkers.n_envs, n_slots)) if perturbed else None
     record = keep_inputs or (w.slot_activity > 0 and n_slots > 0)
     if record:
-        sensors = {key: np.zeros((n_steps, value.size)) for key, value in walker.sensors.items()}
-        phases = np.zeros((n_steps, 2), dtype=np.intp)
-    settle_steps = int(round(w.settle_s / walker.control_dt))
-    window_steps = int(round(1.0 / walker.control_dt))
-    volume = walker.h.muscles.max_isometric_force * walker.h.muscles.optimal_fiber_length
+        sensors = {key: np.zeros((max_steps, n_jobs, value[0].size)) for key, value in walkers.sensors.items()}
+        phases = np.zeros((max_steps, n_jobs, 2), dtype=np.intp)
+    settle_steps = int(round(w.settle_s / dt))
+    window_steps = int(round(1.0 / dt))
+    volume = h.muscles.max_isometric_force * h.muscles.optimal_fiber_length
     volume = volume / volume.sum()
-    bw = walker.h.body_weight
-    h, d = walker.h, walker.data
-    effort = grf = limit = pitch = 0.0
-    x_settle = None
-    window_speeds: list[float] = []
-    x_window = None
-    steps = 0
-    alive = True
-    for step in range(n_steps):
-        if record:
-            for key, value in walker.sensors.items():
-                sensors[key][step] = value.ravel()
-        alive = walker.control_step(None if actions is None else actions[step])
-        if record:
-            phases[step] = walker.phase[0]
-        steps += 1
-        if not alive:
+    bw = h.body_weight
+    sensordata, qpos = walkers.reading("sensordata")[:n_jobs], walkers.reading("qpos")[:n_jobs]
+    com_x = h._com_xy[0]
+    effort, grf, limit, pitch = (np.zeros(n_jobs) for _ in range(4))
+    x_settle = np.full(n_jobs, np.nan)
+    x_window = np.full(n_jobs, np.nan)
+    window_speeds: list[list[float]] = [[] for _ in range(n_jobs)]
+    steps = np.zeros(n_jobs, dtype=np.int64)
+    alive = np.ones(n_jobs, dtype=bool)
+    datas = walkers.datas
+    for step in range(max_steps):
+        stepping = walkers.active[:n_jobs].copy()
+        if not stepping.any():
             break
-        a = d.act[:18]
-        effort += float(np.dot(volume, a * a * a))
-        ff = walker.foot_force[:, 1] / bw
-        grf += max(0.0, ff[0] - w.grf_limit_bw) + max(0.0, ff[1] - w.grf_limit_bw)
-        tau = np.abs(h.limit_torques(d)) - w.joint_limit_free_Nm
-        limit += float(np.sum(tau[tau > 0]))
-        pitch += (d.qpos[h.tilt_q] - w.target_pitch) ** 2
+        if record:
+            for key, value in walkers.sensors.items():
+                sensors[key][step] = value[:n_jobs].reshape(n_jobs, -1)
+        for e in perturbed:
+            if step < n_steps[e]:
+                residual[e] = actions[e][step]
+        now = walkers.step(residual)[:n_jobs]
+        if record:
+            phases[step] = walkers.phase[:n_jobs]
+        steps += stepping
+        alive[stepping] = now[stepping]
+        ok = stepping & now
+        for e in ok.nonzero()[0].tolist():
+            d = datas[e]
+            a = d.act[:18]
+            effort[e] += float(np.dot(volume, a * a * a))
+            tau = np.abs(h.limit_torques(d)) - w.joint_limit_free_Nm
+            limit[e] += float(np.sum(tau[tau > 0]))
+        ff = walkers.foot_force[:n_jobs, :, 1] / bw
+        over = np.maximum(0.0, ff[:, 0] - w.grf_limit_bw) + np.maximum(0.0, ff[:, 1] - w.grf_limit_bw)
+        tilt = (qpos[:, h.tilt_q] - w.target_pitch) ** 2
+        grf[ok] += over[ok]
+        pitch[ok] += tilt[ok]
         if step + 1 == settle_steps:
-            x_settle = float(h.com(d)[0][0])
-            x_window = x_settle
-        elif x_window is not None and (step + 1 - settle_steps) % window_steps == 0:
-            x_now = float(h.com(d)[0][0])
-            window_speeds.append((x_now - x_window) / 1.0)
-            x_window = x_now
-    t_end = steps * walker.control_dt
-    survived = alive and walker.error is None
-    x_end = float(h.com(d)[0][0]) if walker.error is None else (x_settle or 0.0)
-    if x_settle is not None and t_end > w.settle_s + 0.5:
-        mean_speed = (x_end - x_settle) / (t_end - w.settle_s)
-    else:
-        mean_speed = 0.0
-    n = max(steps, 1)
+            x_settle[ok] = sensordata[ok, com_x]
+            x_window[ok] = x_settle[ok]
+        elif step + 1 > settle_steps and (step + 1 - settle_steps) % window_steps == 0:
+            for e in (ok & ~np.isnan(x_window)).nonzero()[0].tolist():
+                x_now = float(sensordata[e, com_x])
+                window_speeds[e].append((x_now - x_window[e]) / 1.0)
+                x_window[e] = x_now
+        done = ok & (steps >= n_steps)
+        if done.any():
+            walkers.active[:n_jobs][done] = False  # the episode's time is up: stop stepping it
     target = settings.target_speed
-    speed_var = math.sqrt(np.mean([(v - target) ** 2 for v in window_speeds])) if window_speeds else target
-    terms = {
-        "fall": w.fall * (1.0 - t_end / duration_s) if not survived else 0.0,
-        "speed": w.speed * abs(mean_speed - target),
-        "speed_variation": w.speed_variation * speed_var,
-        "effort": w.effort * (effort / n) / max(mean_speed, 0.3),
-        "grf": w.grf * grf / n,
-        "joint_limit": w.joint_limit * limit / n,
-        "pitch": w.pitch * pitch / n,
-    }
-    inputs = None
-    if record:
-        inputs = {"sensors": {k: v[:steps] for k, v in sensors.items()}, "phases": phases[:steps],
-                  "residual": None if actions is None else actions[:steps]}
-    if w.slot_activity > 0 and n_slots > 0:
-        terms["slot_activity"] = w.slot_activity * slot_silence(
-            kernel, inputs["sensors"], inputs["phases"], inputs["residual"], w.slot_min_share)
-    if not all(math.isfinite(v) for v in terms.values()):
-        terms = {k: (v if math.isfinite(v) else 1e3) for k, v in terms.items()}
-    out = {"cost": float(sum(terms.values())), "terms": terms, "time": t_end, "survived": bool(survived),
-           "speed": float(mean_speed), "error": walker.error}
-    if keep_inputs:
-        out["inputs"] = inputs
+    out = []
+    for e, job in enumerate(jobs):
+        duration_s = job.duration_s
+        t_end = int(steps[e]) * dt
+        error = walkers.error[e]
+        survived = bool(alive[e]) and error is None
+        settled = not np.isnan(x_settle[e])
+        x_end = float(h.com(datas[e])[0][0]) if error is None else (float(x_settle[e]) if settled else 0.0)
+        if settled and t_end > w.settle_s + 0.5:
+            mean_speed = (x_end - float(x_settle[e])) / (t_end - w.settle_s)
+        else:
+            mean_speed = 0.0
+        n = max(int(steps[e]), 1)
+        speeds = window_speeds[e]
+        speed_var = math.sqrt(np.mean([(v - target) ** 2 for v in speeds])) if speeds else target
+        terms = {
+            "fall": w.fall * (1.0 - t_end / duration_s) if not survived else 0.0,
+            "speed": w.speed * abs(mean_speed - target),
+            "speed_variation": w.speed_variation * speed_var,
+            "effort": w.effort * (float(effort[e]) / n) / max(mean_speed, 0.3),
+            "grf": w.grf * float(grf[e]) / n,
+            "joint_limit": w.joint_limit * float(limit[e]) / n,
+            "pitch": w.pitch * float(pitch[e]) / n,
+        }
+        inputs = None
+        if record:
+            k = int(steps[e])
+            inputs = {"sensors": {key: v[:k, e] for key, v in sensors.items()},
+                      "phases": phases[:k, e], "residual": None if actions[e] is None else actions[e][:k]}
+        if w.slot_activity > 0 and n_slots > 0:
+            terms["slot_activity"] = w.slot_activity * slot_silence(
+                kernel, job.params, inputs["sensors"], inputs["phases"], inputs["residual"], w.slot_min_share)
+        if not all(math.isfinite(v) for v in terms.values()):
+            terms = {k: (v if math.isfinite(v) else 1e3) for k, v in terms.items()}
+        result = {"cost": float(sum(terms.values())), "terms": terms, "time": t_end, "survived": survived,
+                  "speed": float(mean_speed), "error": error}
+        if keep_inputs:
+            result["inputs"] = inputs
+        out.append(result)
     return out
 
 
-def slot_silence(kernel, sensors, phases, actions, min_share: float) -> float:
+def run_episode(walkers, init, settings: EpisodeSettings, perturbation: SlotPerturbation | None = None,
+                keep_inputs: bool = False, params: np.ndarray | None = None) -> dict:
+    """One episode on env 0 of `walkers` (a BatchWalker); `params` default to the kernel's (its first env's)."""
+    kernel = walkers.kernel
+    if params is None:
+        params = kernel.params[0] if kernel.per_env_params else kernel.params
+    duration_s = settings.perturbed_duration_s if perturbation is not None and settings.perturbed_duration_s \
+        is not None else settings.duration_s
+    return run_episodes(walkers, [EpisodeJob(np.array(params), init, duration_s, perturbation)], settings,
+                        keep_inputs)[0]
+
+
+def slot_silence(kernel, params, sensors, phases, actions, min_share: float) -> float:
     """Σ over slots of how far the share of group time in which the slot's terms are active falls short of
-    `min_share` (0 when every slot is alive)."""
+    `min_share` (0 when every slot is alive), for one env's recorded inputs and parameter vector."""
     plan = kernel.plan
-    trace = trace_terms(plan, kernel.params, sensor_rows(plan, sensors), phases, actions)
+    trace = trace_terms(plan, params, sensor_rows(plan, sensors), phases, actions)
     return float(sum(max(0.0, min_share - active_share(trace, cols)) for cols in slot_terms(plan)))
 
 
-class Evaluator:
-    """Scores candidate vectors; one per worker process (it owns a compiled kernel and a walker)."""
+DEFAULT_BATCH_ENVS = 32  # walkers per BatchWalker call in a worker (docs/PERFORMANCE.md, "Batched walker")
 
-    def __init__(self, topology_text: str, topology_name: str, settings: EpisodeSettings, space_names: list[str]):
+
+class Evaluator:
+    """Scores candidate vectors; one per worker process. It owns a kernel compiled for `batch_envs` envs with
+    per-env parameters and a BatchWalker, and runs the episodes of its candidates side by side, up to
+    `batch_envs` at a time; each candidate's score is what it would get alone."""
+
+    def __init__(self, topology_text: str, topology_name: str, settings: EpisodeSettings, space_names: list[str],
+                 batch_envs: int = DEFAULT_BATCH_ENVS):
         import reflexdsl
-        from reflexdsl.envs.walker import Walker
+        from reflexdsl.envs.batch_walker import BatchWalker
 
         topo = reflexdsl.loads(topology_text, filename=topology_name)
-        self.kernel = reflexdsl.compile(topo, dt=0.005, n_envs=1)
-        self.walker = Walker(self.kernel)
+        self.kernel = reflexdsl.compile(topo, dt=0.005, n_envs=batch_envs, per_env_params=True)
+        self.walkers = BatchWalker(self.kernel)
         self.settings = settings
-        self.space = SearchSpace.from_kernel(self.kernel)
+        self.space = SearchSpace.from_kernel(reflexdsl.compile(topo, dt=0.005, n_envs=1))
         if self.space.names != space_names:
             raise ValueError("worker search space differs from the driver's")
 
     def __call__(self, x: np.ndarray, generation: int = 0) -> dict:
-        params, offsets, height = self.space.split(x)
-        self.kernel.params = params
-        episodes = []
-        for init in initial_states(self.settings, offsets, height):
-            episodes.append(run_episode(self.walker, init, self.settings))
-        n_plain = len(episodes)
+        return self.evaluate_many([x], generation)[0]
+
+    def evaluate_many(self, xs: list[np.ndarray], generation: int = 0) -> list[dict]:
         n_slots = len(self.kernel.residual_names)
-        for init, perturbation in perturbed_episodes(self.settings, offsets, height, n_slots, generation):
-            episodes.append(run_episode(self.walker, init, self.settings, perturbation))
-        cost = float(np.mean([e["cost"] for e in episodes]))
-        terms = {k: float(np.mean([e["terms"][k] for e in episodes])) for k in episodes[0]["terms"]}
-        return {"cost": cost, "terms": terms, "survived": sum(e["survived"] for e in episodes),
-                "survived_plain": sum(e["survived"] for e in episodes[:n_plain]),
-                "survived_perturbed": sum(e["survived"] for e in episodes[n_plain:]),
-                "episodes": len(episodes), "n_plain": n_plain,
-                "speed": float(np.mean([e["speed"] for e in episodes])),
-                "sim_time": float(sum(e["time"] for e in episodes)),
-                "min_time": float(min(e["time"] for e in episodes))}
+        jobs, owners, plain = [], [], []
+        for k, x in enumerate(xs):
+            candidate, n_plain = candidate_jobs(self.space, self.settings, x, generation, n_slots)
+            jobs += candidate
+            owners += [k] * len(candidate)
+            plain.append(n_plain)
+        size = self.walkers.n_envs
+        episodes = []
+        for first in range(0, len(jobs), size):
+            episodes += run_episodes(self.walkers, jobs[first:first + size], self.settings)
+        return [_score([e for e, o in zip(episodes, owners, strict=True) if o == k], plain[k]) for k in range(len(xs))]
+
+
+def _score(episodes: list[dict], n_plain: int) -> dict:
+    """A candidate's result: the mean cost and terms over its episodes, and what survived."""
+    cost = float(np.mean([e["cost"] for e in episodes]))
+    terms = {k: float(np.mean([e["terms"][k] for e in episodes])) for k in episodes[0]["terms"]}
+    return {"cost": cost, "terms": terms, "survived": sum(e["survived"] for e in episodes),
+            "survived_plain": sum(e["survived"] for e in episodes[:n_plain]),
+            "survived_perturbed": sum(e["survived"] for e in episodes[n_plain:]),
+            "episodes": len(episodes), "n_plain": n_plain,
+            "speed": float(np.mean([e["speed"] for e in episodes])),
+            "sim_time": float(sum(e["time"] for e in episodes)),
+            "min_time": float(min(e["time"] for e in episodes))}

@@ -180,7 +180,7 @@ def _validate(config: OptimizeConfig, text: str, space: SearchSpace, state: dict
     evaluator = Evaluator(text, str(config.topology), settings, space.names)
     candidates = {"best_sample": state["best_x"],
                   "cma_mean": np.clip(space.x0 + space.std * es.mean, space.lower, space.upper)}
-    scored = {name: evaluator(x) for name, x in candidates.items()}
+    scored = dict(zip(candidates, evaluator.evaluate_many(list(candidates.values())), strict=True))
     choice = min(scored, key=lambda n: scored[n]["cost"])
     state["best_x"] = candidates[choice]
     state["validated"] = {"choice": choice, **{n: r for n, r in scored.items()}}

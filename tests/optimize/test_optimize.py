@@ -46,11 +46,12 @@ def test_initial_states_are_the_same_for_every_call():
 
 
 def test_a_falling_candidate_pays_the_fall_term(kernel):
-    from reflexdsl.envs.walker import InitialState, Walker
+    from reflexdsl.envs.batch_walker import BatchWalker
+    from reflexdsl.envs.walker import InitialState
 
     # the module's kernel keeps the topology's literals: with them the walker falls within ~3 s
     settings = EpisodeSettings(duration_s=4.0)
-    result = run_episode(Walker(kernel), InitialState(), settings)
+    result = run_episode(BatchWalker(kernel), InitialState(), settings)
     assert not result["survived"] and 0 < result["time"] < 4.0
     assert result["terms"]["fall"] == pytest.approx(100.0 * (1 - result["time"] / 4.0))
     assert result["cost"] == pytest.approx(sum(result["terms"].values()))

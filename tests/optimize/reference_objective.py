@@ -1,0 +1,317 @@
+"""(Test oracle: the objective as it was before the batched walker, one Walker per episode.)
+
+The gait objective CMA-ES minimizes: survive, hold the target speed, walk cheaply and softly.
+
+In the spirit of SCONE's gait measure (docs/MODEL.md, "SCONE's gait measure"). Every term and weight is listed in
+`ObjectiveWeights` and documented in docs/OPTIMIZE.md. The human reference bands stay out of the objective,
+as in the paper: they are for evaluation only.
+
+A candidate is a vector over `SearchSpace.names`: the topology's tunable parameters, then the initial-state
+offsets (rad) and the pelvis height offset (m). It is scored from several initial states (the nominal one and
+seeded perturbations of it, the same for every candidate) and its cost is the mean over them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from reflexdsl.lang.backend.activity import active_share, sensor_rows, slot_terms, trace_terms
+
+INIT_OFFSET_COORDINATES = ("pelvis_tilt", "hip_flexion_r", "knee_angle_r", "ankle_angle_r",
+                           "hip_flexion_l", "knee_angle_l", "ankle_angle_l")
+PELVIS_HEIGHT = "pelvis_height_offset"
+
+
+@dataclass
+class ObjectiveWeights:
+    fall: float = 100.0  # × fraction of the episode not survived
+    speed: float = 20.0  # × |mean speed − target| (m/s), mean over [settle_s, end]
+    speed_variation: float = 5.0  # × RMS over 1-s windows of (window speed − target) (m/s)
+    effort: float = 20.0  # × volume-weighted mean cubed activation per m/s (a cost-of-transport proxy)
+    grf: float = 10.0  # × mean over time of Σ_feet [F_y/BW − grf_limit_bw]_+
+    grf_limit_bw: float = 1.4
+    joint_limit: float = 0.05  # × mean over time of Σ_joints [|τ_limit| − joint_limit_free_Nm]_+  (N·m)
+    joint_limit_free_Nm: float = 2.0
+    pitch: float = 50.0  # × mean over time of (pelvis tilt − target_pitch)² (rad²)
+    target_pitch: float = -0.105
+    settle_s: float = 2.0  # speed is measured after this much time
+    slot_activity: float = 0.0  # × Σ_slots [slot_min_share − active share of the slot's terms]_+ (off by default)
+    slot_min_share: float = 0.2  # a slot's terms should be active in at least this share of their group's time
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class EpisodeSettings:
+    target_speed: float = 1.2
+    duration_s: float = 10.0
+    n_initial_states: int = 3
+    position_noise: float = 0.02  # rad, for the perturbed initial states
+    velocity_noise: float = 0.1  # rad/s and m/s
+    noise_seed: int = 12345
+    weights: ObjectiveWeights = field(default_factory=ObjectiveWeights)
+    # Robustness to a residual policy's exploration: `perturbed_states` extra episodes per candidate, each from a
+    # noisy start with the residual slots perturbed, drawn anew every generation (the same for every candidate
+    # of a generation).  Constant offsets put ±slot_offset on one random slot; the Ornstein–Uhlenbeck a(t) has
+    # stationary std slot_ou_std and time constant slot_ou_tau_s on every slot.  With both, episodes alternate.
+    # "every-slot" instead: one episode per slot and sign (±slot_offset), then `perturbed_states` OU episodes.
+    # Without resampling every generation sees generation 0's set (a deterministic objective).
+    perturbed_states: int = 0
+    slot_offset: float = 0.0
+    slot_ou_std: float = 0.0
+    slot_ou_tau_s: float = 0.5
+    perturbation_design: str = "random"  # "random" | "every-slot"
+    resample_perturbations: bool = True
+    perturbed_duration_s: float | None = None  # None: duration_s
+
+    def as_dict(self) -> dict:
+        out = asdict(self)
+        out.pop("weights")
+        return out
+
+
+@dataclass
+class SearchSpace:
+    """The optimized vector: kernel parameters, then initial-state offsets and the pelvis height offset."""
+
+    names: list[str]
+    x0: np.ndarray
+    std: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    n_kernel: int
+
+    @classmethod
+    def from_kernel(cls, kernel, init_offsets: dict[str, float] | None = None,
+                    pelvis_height_offset: float = 0.0) -> SearchSpace:
+        init_offsets = init_offsets or {}
+        names = list(kernel.param_names) + [f"init.{c}" for c in INIT_OFFSET_COORDINATES] + [PELVIS_HEIGHT]
+        x0 = np.concatenate([kernel.params, [init_offsets.get(c, 0.0) for c in INIT_OFFSET_COORDINATES],
+                             [pelvis_height_offset]])
+        std = np.concatenate([kernel.param_std, np.full(7, 0.01), [0.005]])
+        lower = np.concatenate([kernel.param_lower, np.full(7, -0.5), [-0.03]])
+        upper = np.concatenate([kernel.param_upper, np.full(7, 0.5), [0.06]])
+        return cls(names, x0.astype(float), std.astype(float), lower.astype(float), upper.astype(float),
+                   len(kernel.param_names))
+
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, dict[str, float], float]:
+        x = np.clip(np.asarray(x, dtype=float), self.lower, self.upper)
+        k = self.n_kernel
+        offsets = {c: float(v) for c, v in zip(INIT_OFFSET_COORDINATES, x[k:k + 7], strict=True)}
+        return x[:k], offsets, float(x[k + 7])
+
+
+def _noisy_start(rng: np.random.Generator, settings: EpisodeSettings, offsets: dict[str, float],
+                 pelvis_height_offset: float):
+    """The nominal start with seeded position offsets N(0, position_noise) and velocity offsets N(0, velocity_noise)."""
+    from reflexdsl.envs.model import COORDINATES
+    from reflexdsl.envs.walker import InitialState
+
+    perturbed = dict(offsets)
+    for c in INIT_OFFSET_COORDINATES:
+        perturbed[c] = perturbed.get(c, 0.0) + float(rng.normal(0.0, settings.position_noise))
+    velocity = dict(zip(COORDINATES, rng.normal(0.0, settings.velocity_noise, 9), strict=True))
+    return InitialState(perturbed, pelvis_height_offset, velocity_offsets=velocity)
+
+
+def initial_states(settings: EpisodeSettings, offsets: dict[str, float], pelvis_height_offset: float):
+    """The nominal initial state and `n − 1` seeded perturbations (identical for every candidate)."""
+    from reflexdsl.envs.walker import InitialState
+
+    rng = np.random.default_rng(settings.noise_seed)
+    return [InitialState(dict(offsets), pelvis_height_offset)] + [
+        _noisy_start(rng, settings, offsets, pelvis_height_offset) for _ in range(settings.n_initial_states - 1)]
+
+@dataclass
+class SlotPerturbation:
+    """A residual action for every control step of one episode: a constant offset or an OU process."""
+
+    kind: str  # "offset" | "ou"
+    slot: int = -1  # the slot a constant offset is on
+    amplitude: float = 0.0  # the offset, or the OU stationary std
+    seed: int = 0
+
+    def actions(self, n_steps: int, n_slots: int, dt: float, tau_s: float) -> np.ndarray:
+        a = np.zeros((n_steps, n_slots))
+        if self.kind == "offset":
+            a[:, self.slot] = self.amplitude
+            return a
+        rng = np.random.default_rng(self.seed)
+        decay = math.exp(-dt / tau_s)
+        kick = self.amplitude * math.sqrt(1.0 - decay * decay)
+        state = rng.normal(0.0, self.amplitude, n_slots)
+        for step in range(n_steps):
+            a[step] = state
+            state = decay * state + kick * rng.normal(0.0, 1.0, n_slots)
+        return np.clip(a, -1.0, 1.0)
+
+
+def perturbed_episodes(settings: EpisodeSettings, offsets: dict[str, float], pelvis_height_offset: float,
+                       n_slots: int, generation: int):
+    """The generation's `perturbed_states` (initial state, slot perturbation) pairs, the same for every candidate."""
+    kinds = [k for k, on in (("offset", settings.slot_offset > 0), ("ou", settings.slot_ou_std > 0)) if on]
+    if not kinds or n_slots == 0:
+        return []
+    if settings.perturbation_design not in ("random", "every-slot"):
+        raise ValueError(f"unknown perturbation design {settings.perturbation_design!r}")
+    generation = generation if settings.resample_perturbations else 0
+    every_slot = settings.perturbation_design == "every-slot"
+    n = settings.perturbed_states
+    if every_slot:
+        n = (2 * n_slots if settings.slot_offset > 0 else 0) + (n if settings.slot_ou_std > 0 else 0)
+    out = []
+    for k in range(n):
+        rng = np.random.default_rng([settings.noise_seed, generation, k])
+        init = _noisy_start(rng, settings, offsets, pelvis_height_offset)
+        if every_slot:
+            kind = "offset" if settings.slot_offset > 0 and k < 2 * n_slots else "ou"
+        else:
+            kind = kinds[k % len(kinds)]
+        if kind == "offset" and every_slot:
+            sign = 1.0 if k % 2 == 0 else -1.0
+            perturbation = SlotPerturbation("offset", k // 2, sign * settings.slot_offset)
+        elif kind == "offset":
+            sign = 1.0 if rng.random() < 0.5 else -1.0
+            perturbation = SlotPerturbation("offset", int(rng.integers(n_slots)), sign * settings.slot_offset)
+        else:
+            perturbation = SlotPerturbation("ou", amplitude=settings.slot_ou_std, seed=int(rng.integers(2**31)))
+        out.append((init, perturbation))
+    return out
+
+
+def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPerturbation | None = None,
+                keep_inputs: bool = False) -> dict:
+    """Simulate one episode and return its cost terms and summary.  The kernel's inputs per control step
+    (sensors, phases, residual actions) are recorded when the slot-activity term needs them, and returned as
+    "inputs" with `keep_inputs`."""
+    w = settings.weights
+    walker.reset(init, settings.target_speed)
+    duration_s = settings.duration_s
+    if perturbation is not None and settings.perturbed_duration_s is not None:
+        duration_s = settings.perturbed_duration_s
+    n_steps = int(round(duration_s / walker.control_dt))
+    kernel = walker.kernel
+    n_slots = len(kernel.residual_names)
+    actions = (perturbation.actions(n_steps, n_slots, walker.control_dt, settings.slot_ou_tau_s)
+               if perturbation is not None else None)
+    record = keep_inputs or (w.slot_activity > 0 and n_slots > 0)
+    if record:
+        sensors = {key: np.zeros((n_steps, value.size)) for key, value in walker.sensors.items()}
+        phases = np.zeros((n_steps, 2), dtype=np.intp)
+    settle_steps = int(round(w.settle_s / walker.control_dt))
+    window_steps = int(round(1.0 / walker.control_dt))
+    volume = walker.h.muscles.max_isometric_force * walker.h.muscles.optimal_fiber_length
+    volume = volume / volume.sum()
+    bw = walker.h.body_weight
+    h, d = walker.h, walker.data
+    effort = grf = limit = pitch = 0.0
+    x_settle = None
+    window_speeds: list[float] = []
+    x_window = None
+    steps = 0
+    alive = True
+    for step in range(n_steps):
+        if record:
+            for key, value in walker.sensors.items():
+                sensors[key][step] = value.ravel()
+        alive = walker.control_step(None if actions is None else actions[step])
+        if record:
+            phases[step] = walker.phase[0]
+        steps += 1
+        if not alive:
+            break
+        a = d.act[:18]
+        effort += float(np.dot(volume, a * a * a))
+        ff = walker.foot_force[:, 1] / bw
+        grf += max(0.0, ff[0] - w.grf_limit_bw) + max(0.0, ff[1] - w.grf_limit_bw)
+        tau = np.abs(h.limit_torques(d)) - w.joint_limit_free_Nm
+        limit += float(np.sum(tau[tau > 0]))
+        pitch += (d.qpos[h.tilt_q] - w.target_pitch) ** 2
+        if step + 1 == settle_steps:
+            x_settle = float(h.com(d)[0][0])
+            x_window = x_settle
+        elif x_window is not None and (step + 1 - settle_steps) % window_steps == 0:
+            x_now = float(h.com(d)[0][0])
+            window_speeds.append((x_now - x_window) / 1.0)
+            x_window = x_now
+    t_end = steps * walker.control_dt
+    survived = alive and walker.error is None
+    x_end = float(h.com(d)[0][0]) if walker.error is None else (x_settle or 0.0)
+    if x_settle is not None and t_end > w.settle_s + 0.5:
+        mean_speed = (x_end - x_settle) / (t_end - w.settle_s)
+    else:
+        mean_speed = 0.0
+    n = max(steps, 1)
+    target = settings.target_speed
+    speed_var = math.sqrt(np.mean([(v - target) ** 2 for v in window_speeds])) if window_speeds else target
+    terms = {
+        "fall": w.fall * (1.0 - t_end / duration_s) if not survived else 0.0,
+        "speed": w.speed * abs(mean_speed - target),
+        "speed_variation": w.speed_variation * speed_var,
+        "effort": w.effort * (effort / n) / max(mean_speed, 0.3),
+        "grf": w.grf * grf / n,
+        "joint_limit": w.joint_limit * limit / n,
+        "pitch": w.pitch * pitch / n,
+    }
+    inputs = None
+    if record:
+        inputs = {"sensors": {k: v[:steps] for k, v in sensors.items()}, "phases": phases[:steps],
+                  "residual": None if actions is None else actions[:steps]}
+    if w.slot_activity > 0 and n_slots > 0:
+        terms["slot_activity"] = w.slot_activity * slot_silence(
+            kernel, inputs["sensors"], inputs["phases"], inputs["residual"], w.slot_min_share)
+    if not all(math.isfinite(v) for v in terms.values()):
+        terms = {k: (v if math.isfinite(v) else 1e3) for k, v in terms.items()}
+    out = {"cost": float(sum(terms.values())), "terms": terms, "time": t_end, "survived": bool(survived),
+           "speed": float(mean_speed), "error": walker.error}
+    if keep_inputs:
+        out["inputs"] = inputs
+    return out
+
+
+def slot_silence(kernel, sensors, phases, actions, min_share: float) -> float:
+    """Σ over slots of how far the share of group time in which the slot's terms are active falls short of
+    `min_share` (0 when every slot is alive)."""
+    plan = kernel.plan
+    trace = trace_terms(plan, kernel.params, sensor_rows(plan, sensors), phases, actions)
+    return float(sum(max(0.0, min_share - active_share(trace, cols)) for cols in slot_terms(plan)))
+
+
+class Evaluator:
+    """Scores candidate vectors; one per worker process (it owns a compiled kernel and a walker)."""
+
+    def __init__(self, topology_text: str, topology_name: str, settings: EpisodeSettings, space_names: list[str]):
+        import reflexdsl
+        from reflexdsl.envs.walker import Walker
+
+        topo = reflexdsl.loads(topology_text, filename=topology_name)
+        self.kernel = reflexdsl.compile(topo, dt=0.005, n_envs=1)
+        self.walker = Walker(self.kernel)
+        self.settings = settings
+        self.space = SearchSpace.from_kernel(self.kernel)
+        if self.space.names != space_names:
+            raise ValueError("worker search space differs from the driver's")
+
+    def __call__(self, x: np.ndarray, generation: int = 0) -> dict:
+        params, offsets, height = self.space.split(x)
+        self.kernel.params = params
+        episodes = []
+        for init in initial_states(self.settings, offsets, height):
+            episodes.append(run_episode(self.walker, init, self.settings))
+        n_plain = len(episodes)
+        n_slots = len(self.kernel.residual_names)
+        for init, perturbation in perturbed_episodes(self.settings, offsets, height, n_slots, generation):
+            episodes.append(run_episode(self.walker, init, self.settings, perturbation))
+        cost = float(np.mean([e["cost"] for e in episodes]))
+        terms = {k: float(np.mean([e["terms"][k] for e in episodes])) for k in episodes[0]["terms"]}
+        return {"cost": cost, "terms": terms, "survived": sum(e["survived"] for e in episodes),
+                "survived_plain": sum(e["survived"] for e in episodes[:n_plain]),
+                "survived_perturbed": sum(e["survived"] for e in episodes[n_plain:]),
+                "episodes": len(episodes), "n_plain": n_plain,
+                "speed": float(np.mean([e["speed"] for e in episodes])),
+                "sim_time": float(sum(e["time"] for e in episodes)),
+                "min_time": float(min(e["time"] for e in episodes))}
