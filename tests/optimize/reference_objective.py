@@ -1,186 +1,25 @@
-"""(Test oracle: the objective as it was before the batched walker, one Walker per episode.)
-
-The gait objective CMA-ES minimizes: survive, hold the target speed, walk cheaply and softly.
-
-In the spirit of SCONE's gait measure (docs/MODEL.md, "SCONE's gait measure"). Every term and weight is listed in
-`ObjectiveWeights` and documented in docs/OPTIMIZE.md. The human reference bands stay out of the objective,
-as in the paper: they are for evaluation only.
-
-A candidate is a vector over `SearchSpace.names`: the topology's tunable parameters, then the initial-state
-offsets (rad) and the pelvis height offset (m). It is scored from several initial states (the nominal one and
-seeded perturbations of it, the same for every candidate) and its cost is the mean over them.
-"""
+"""Test oracle: the objective's episode loop and candidate scoring as they were before the batched walker (one
+`Walker` per episode, commit 7485dd5). Everything else (settings, search space, starts, perturbations) is the live
+module's, so only what the batched runner replaced is kept here."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from reflexdsl.lang.backend.activity import active_share, sensor_rows, slot_terms, trace_terms
-
-INIT_OFFSET_COORDINATES = ("pelvis_tilt", "hip_flexion_r", "knee_angle_r", "ankle_angle_r",
-                           "hip_flexion_l", "knee_angle_l", "ankle_angle_l")
-PELVIS_HEIGHT = "pelvis_height_offset"
-
-
-@dataclass
-class ObjectiveWeights:
-    fall: float = 100.0  # × fraction of the episode not survived
-    speed: float = 20.0  # × |mean speed − target| (m/s), mean over [settle_s, end]
-    speed_variation: float = 5.0  # × RMS over 1-s windows of (window speed − target) (m/s)
-    effort: float = 20.0  # × volume-weighted mean cubed activation per m/s (a cost-of-transport proxy)
-    grf: float = 10.0  # × mean over time of Σ_feet [F_y/BW − grf_limit_bw]_+
-    grf_limit_bw: float = 1.4
-    joint_limit: float = 0.05  # × mean over time of Σ_joints [|τ_limit| − joint_limit_free_Nm]_+  (N·m)
-    joint_limit_free_Nm: float = 2.0
-    pitch: float = 50.0  # × mean over time of (pelvis tilt − target_pitch)² (rad²)
-    target_pitch: float = -0.105
-    settle_s: float = 2.0  # speed is measured after this much time
-    slot_activity: float = 0.0  # × Σ_slots [slot_min_share − active share of the slot's terms]_+ (off by default)
-    slot_min_share: float = 0.2  # a slot's terms should be active in at least this share of their group's time
-
-    def as_dict(self) -> dict:
-        return asdict(self)
+from reflexdsl.optimize.objective import (
+    EpisodeSettings,
+    SearchSpace,
+    SlotPerturbation,
+    initial_states,
+    perturbed_episodes,
+)
+from reflexdsl.optimize.objective import slot_silence as _slot_silence
 
 
-@dataclass
-class EpisodeSettings:
-    target_speed: float = 1.2
-    duration_s: float = 10.0
-    n_initial_states: int = 3
-    position_noise: float = 0.02  # rad, for the perturbed initial states
-    velocity_noise: float = 0.1  # rad/s and m/s
-    noise_seed: int = 12345
-    weights: ObjectiveWeights = field(default_factory=ObjectiveWeights)
-    # Robustness to a residual policy's exploration: `perturbed_states` extra episodes per candidate, each from a
-    # noisy start with the residual slots perturbed, drawn anew every generation (the same for every candidate
-    # of a generation).  Constant offsets put ±slot_offset on one random slot; the Ornstein–Uhlenbeck a(t) has
-    # stationary std slot_ou_std and time constant slot_ou_tau_s on every slot.  With both, episodes alternate.
-    # "every-slot" instead: one episode per slot and sign (±slot_offset), then `perturbed_states` OU episodes.
-    # Without resampling every generation sees generation 0's set (a deterministic objective).
-    perturbed_states: int = 0
-    slot_offset: float = 0.0
-    slot_ou_std: float = 0.0
-    slot_ou_tau_s: float = 0.5
-    perturbation_design: str = "random"  # "random" | "every-slot"
-    resample_perturbations: bool = True
-    perturbed_duration_s: float | None = None  # None: duration_s
-
-    def as_dict(self) -> dict:
-        out = asdict(self)
-        out.pop("weights")
-        return out
-
-
-@dataclass
-class SearchSpace:
-    """The optimized vector: kernel parameters, then initial-state offsets and the pelvis height offset."""
-
-    names: list[str]
-    x0: np.ndarray
-    std: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    n_kernel: int
-
-    @classmethod
-    def from_kernel(cls, kernel, init_offsets: dict[str, float] | None = None,
-                    pelvis_height_offset: float = 0.0) -> SearchSpace:
-        init_offsets = init_offsets or {}
-        names = list(kernel.param_names) + [f"init.{c}" for c in INIT_OFFSET_COORDINATES] + [PELVIS_HEIGHT]
-        x0 = np.concatenate([kernel.params, [init_offsets.get(c, 0.0) for c in INIT_OFFSET_COORDINATES],
-                             [pelvis_height_offset]])
-        std = np.concatenate([kernel.param_std, np.full(7, 0.01), [0.005]])
-        lower = np.concatenate([kernel.param_lower, np.full(7, -0.5), [-0.03]])
-        upper = np.concatenate([kernel.param_upper, np.full(7, 0.5), [0.06]])
-        return cls(names, x0.astype(float), std.astype(float), lower.astype(float), upper.astype(float),
-                   len(kernel.param_names))
-
-    def split(self, x: np.ndarray) -> tuple[np.ndarray, dict[str, float], float]:
-        x = np.clip(np.asarray(x, dtype=float), self.lower, self.upper)
-        k = self.n_kernel
-        offsets = {c: float(v) for c, v in zip(INIT_OFFSET_COORDINATES, x[k:k + 7], strict=True)}
-        return x[:k], offsets, float(x[k + 7])
-
-
-def _noisy_start(rng: np.random.Generator, settings: EpisodeSettings, offsets: dict[str, float],
-                 pelvis_height_offset: float):
-    """The nominal start with seeded position offsets N(0, position_noise) and velocity offsets N(0, velocity_noise)."""
-    from reflexdsl.envs.model import COORDINATES
-    from reflexdsl.envs.walker import InitialState
-
-    perturbed = dict(offsets)
-    for c in INIT_OFFSET_COORDINATES:
-        perturbed[c] = perturbed.get(c, 0.0) + float(rng.normal(0.0, settings.position_noise))
-    velocity = dict(zip(COORDINATES, rng.normal(0.0, settings.velocity_noise, 9), strict=True))
-    return InitialState(perturbed, pelvis_height_offset, velocity_offsets=velocity)
-
-
-def initial_states(settings: EpisodeSettings, offsets: dict[str, float], pelvis_height_offset: float):
-    """The nominal initial state and `n − 1` seeded perturbations (identical for every candidate)."""
-    from reflexdsl.envs.walker import InitialState
-
-    rng = np.random.default_rng(settings.noise_seed)
-    return [InitialState(dict(offsets), pelvis_height_offset)] + [
-        _noisy_start(rng, settings, offsets, pelvis_height_offset) for _ in range(settings.n_initial_states - 1)]
-
-@dataclass
-class SlotPerturbation:
-    """A residual action for every control step of one episode: a constant offset or an OU process."""
-
-    kind: str  # "offset" | "ou"
-    slot: int = -1  # the slot a constant offset is on
-    amplitude: float = 0.0  # the offset, or the OU stationary std
-    seed: int = 0
-
-    def actions(self, n_steps: int, n_slots: int, dt: float, tau_s: float) -> np.ndarray:
-        a = np.zeros((n_steps, n_slots))
-        if self.kind == "offset":
-            a[:, self.slot] = self.amplitude
-            return a
-        rng = np.random.default_rng(self.seed)
-        decay = math.exp(-dt / tau_s)
-        kick = self.amplitude * math.sqrt(1.0 - decay * decay)
-        state = rng.normal(0.0, self.amplitude, n_slots)
-        for step in range(n_steps):
-            a[step] = state
-            state = decay * state + kick * rng.normal(0.0, 1.0, n_slots)
-        return np.clip(a, -1.0, 1.0)
-
-
-def perturbed_episodes(settings: EpisodeSettings, offsets: dict[str, float], pelvis_height_offset: float,
-                       n_slots: int, generation: int):
-    """The generation's `perturbed_states` (initial state, slot perturbation) pairs, the same for every candidate."""
-    kinds = [k for k, on in (("offset", settings.slot_offset > 0), ("ou", settings.slot_ou_std > 0)) if on]
-    if not kinds or n_slots == 0:
-        return []
-    if settings.perturbation_design not in ("random", "every-slot"):
-        raise ValueError(f"unknown perturbation design {settings.perturbation_design!r}")
-    generation = generation if settings.resample_perturbations else 0
-    every_slot = settings.perturbation_design == "every-slot"
-    n = settings.perturbed_states
-    if every_slot:
-        n = (2 * n_slots if settings.slot_offset > 0 else 0) + (n if settings.slot_ou_std > 0 else 0)
-    out = []
-    for k in range(n):
-        rng = np.random.default_rng([settings.noise_seed, generation, k])
-        init = _noisy_start(rng, settings, offsets, pelvis_height_offset)
-        if every_slot:
-            kind = "offset" if settings.slot_offset > 0 and k < 2 * n_slots else "ou"
-        else:
-            kind = kinds[k % len(kinds)]
-        if kind == "offset" and every_slot:
-            sign = 1.0 if k % 2 == 0 else -1.0
-            perturbation = SlotPerturbation("offset", k // 2, sign * settings.slot_offset)
-        elif kind == "offset":
-            sign = 1.0 if rng.random() < 0.5 else -1.0
-            perturbation = SlotPerturbation("offset", int(rng.integers(n_slots)), sign * settings.slot_offset)
-        else:
-            perturbation = SlotPerturbation("ou", amplitude=settings.slot_ou_std, seed=int(rng.integers(2**31)))
-        out.append((init, perturbation))
-    return out
+def slot_silence(kernel, sensors, phases, actions, min_share: float) -> float:
+    return _slot_silence(kernel, kernel.params, sensors, phases, actions, min_share)
 
 
 def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPerturbation | None = None,
@@ -271,14 +110,6 @@ def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPertu
     if keep_inputs:
         out["inputs"] = inputs
     return out
-
-
-def slot_silence(kernel, sensors, phases, actions, min_share: float) -> float:
-    """Σ over slots of how far the share of group time in which the slot's terms are active falls short of
-    `min_share` (0 when every slot is alive)."""
-    plan = kernel.plan
-    trace = trace_terms(plan, kernel.params, sensor_rows(plan, sensors), phases, actions)
-    return float(sum(max(0.0, min_share - active_share(trace, cols)) for cols in slot_terms(plan)))
 
 
 class Evaluator:
