@@ -11,7 +11,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 import gymnasium as gym
 import numpy as np
 
-from .evaluation import run_episode, walk_outcome
+from .evaluation import EpisodeJob, episode_outcome, run_batched_episodes, run_episode, walk_outcome
 
 
 def comparison_setting(config: dict, *, params: str | None = None, speed: float | None = None,
@@ -27,19 +27,34 @@ def comparison_setting(config: dict, *, params: str | None = None, speed: float 
             "legs": legs or ("random" if trained.get("random_swap") else "right")}
 
 
-def score_episodes(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], seeds: Iterable[int],
-                   target: float) -> list[dict]:
+def score_episodes(env: gym.Env | gym.vector.VectorEnv, act: Callable[[np.ndarray], np.ndarray] | None,
+                   seeds: Iterable[int], target: float) -> list[dict]:
     """One episode per seed: time survived, fall, mean speed (distance / time), |speed - target|, return and
-    per-term reward sums."""
+    per-term reward sums. `env` is the walker env, `act` an observation's action; or the walker's vector env
+    (autoreset DISABLED), `act` the actions of a batch of observations (`Policy.act_rows`) or None for a = 0,
+    and then the episodes run side by side, each row as the single env gives it."""
+    if isinstance(env, gym.vector.VectorEnv):
+        return score_batched(env, [(seed, act) for seed in seeds], target)
     rows = []
     for seed in seeds:
         run = run_episode(env, act, seed)
-        outcome = walk_outcome(env, run)
-        speed = outcome["speed"]
-        rows.append({"survived_s": outcome["survived_s"], "fell": run["fell"], "speed": speed,
-                     "speed_error": abs(speed - target), "return": run["return"],
-                     "reward_terms": {key.removeprefix("reward/"): value for key, value in run["terms"].items()}})
+        rows.append(score_run(run, walk_outcome(env, run), target))
     return rows
+
+
+def score_batched(venv: gym.vector.VectorEnv, episodes: Sequence[tuple[int, Callable | None]],
+                  target: float) -> list[dict]:
+    """`score_episodes` of (seed, actor) episodes on a vector env, all in one queue (actor None: a = 0)."""
+    runs = run_batched_episodes(venv, [EpisodeJob(seed, actor) for seed, actor in episodes])
+    return [score_run(run, episode_outcome(run, run["survived_s"]), target) for run in runs]
+
+
+def score_run(run: dict, outcome: dict, target: float) -> dict:
+    """One scored episode from `run_episode`'s dict and `walk_outcome`'s."""
+    speed = outcome["speed"]
+    return {"survived_s": outcome["survived_s"], "fell": run["fell"], "speed": speed,
+            "speed_error": abs(speed - target), "return": run["return"],
+            "reward_terms": {key.removeprefix("reward/"): value for key, value in run["terms"].items()}}
 
 
 def summarize(rows: list[dict]) -> dict:
@@ -56,13 +71,19 @@ def nominal_action(act_dim: int) -> Callable[[np.ndarray], np.ndarray]:
     return lambda obs: np.zeros(act_dim)
 
 
-def compare_with_nominal(policy, env: gym.Env, seeds: Sequence[int], target: float,
+def compare_with_nominal(policy, env: gym.Env | gym.vector.VectorEnv, seeds: Sequence[int], target: float,
                          nominal: list[dict] | None = None) -> tuple[list[dict], dict]:
     """Each seed's episode with the policy's deterministic action and with a = 0, on the same residual env:
     (episodes [{"seed", "policy": {...}, "nominal": {...}}], summary {"policy": {...}, "nominal": {...}}).
-    `nominal` is a = 0's `score_episodes` on the same env and seeds, when already known."""
-    rows = {"policy": score_episodes(env, policy.act, seeds, target),
-            "nominal": nominal or score_episodes(env, nominal_action(policy.act_dim), seeds, target)}
+    `nominal` is a = 0's `score_episodes` on the same env and seeds, when already known. On the walker's
+    vector env both controllers' episodes run side by side, each as on the single env."""
+    if isinstance(env, gym.vector.VectorEnv):
+        runs = [(seed, policy.act_rows) for seed in seeds] + ([(seed, None) for seed in seeds] if not nominal else [])
+        scored = score_batched(env, runs, target)
+        rows = {"policy": scored[:len(seeds)], "nominal": nominal or scored[len(seeds):]}
+    else:
+        rows = {"policy": score_episodes(env, policy.act, seeds, target),
+                "nominal": nominal or score_episodes(env, nominal_action(policy.act_dim), seeds, target)}
     episodes = [{"seed": seed, "policy": p, "nominal": n} for seed, p, n in zip(seeds, *rows.values(), strict=True)]
     return episodes, {name: summarize(runs) for name, runs in rows.items()}
 

@@ -32,6 +32,8 @@ class Policy:
         self.source = source
         self.obs_dim = actor.torso[0].in_features
         self.act_dim = actor.mean_head.out_features
+        self.batched_rows = True  # act_rows: one batched forward (False once a batched row differed from `act`)
+        self._checked_sizes: set[int] = set()  # the batch sizes act_rows checked against `act`
 
     @property
     def mode(self) -> str:
@@ -58,6 +60,49 @@ class Policy:
         mean, _ = self.actor(inputs)
         actions = self.action_map(mean.numpy())
         return actions[0] if single else actions
+
+    @torch.no_grad()
+    def act_rows(self, obs: np.ndarray) -> np.ndarray:
+        """`act` of every row of obs (n, obs_dim) in one forward, each row bit-identical to `act(obs[i])`.
+
+        `act` on a batch is not: torch's matrix product (MKL) rounds an (n, k) @ (k, m) product differently from
+        the (1, k) @ (k, m) product of one observation (every row, in the last bits: up to 3e-8 in the shipped
+        policy's actions, measured), and an episode carries it into its results (25 s walks of the shipped policy:
+        returns off by up to 4e-4 of 6690, distances by up to 7 µm; small, but not the same). A batched product of
+        n (1, k) @ (k, m) products (`baddbmm`) takes the one-row path row by row. Each batch size is checked once
+        against `act` row by row; should a row ever differ (another BLAS, another CPU), this policy acts row by
+        row from then on (`batched_rows` False)."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"expected observations of shape (n, {self.obs_dim}), got {obs.shape}")
+        n = len(obs)
+        if n <= 1 or not self.batched_rows:
+            return np.stack([self.act(row) for row in obs]) if n else np.zeros((0, self.act_dim))
+        actions = self._one_row_products(obs)
+        if n not in self._checked_sizes:
+            single = np.stack([self.act(row) for row in obs])
+            if actions is None or not np.array_equal(actions, single):
+                self.batched_rows = False
+                return single
+            self._checked_sizes.add(n)
+        return actions
+
+    def _one_row_products(self, obs: np.ndarray) -> np.ndarray | None:
+        """The mean actions of (n, obs_dim) observations, every layer as n one-row products (see `act_rows`);
+        None for an actor that is not Linear and ReLU layers."""
+        n = len(obs)
+        hidden = torch.from_numpy(obs)
+        if self.normalizer is not None:
+            hidden = self.normalizer(hidden)
+        hidden = hidden[:, None, :]
+        for layer in (*self.actor.torso, self.actor.mean_head):
+            if isinstance(layer, torch.nn.Linear):
+                hidden = torch.baddbmm(layer.bias.expand(n, 1, -1), hidden, layer.weight.t().expand(n, -1, -1))
+            elif isinstance(layer, torch.nn.ReLU):
+                hidden = torch.relu(hidden)
+            else:
+                return None
+        return self.action_map(torch.tanh(hidden[:, 0, :]).numpy())
 
 
 SHIPPED_POLICY = "policy.ckpt"  # the checkpoint of a shipped policy folder (policies/NAME/policy.ckpt)

@@ -2,7 +2,8 @@
 
     env = reflexdsl.envs.make("residual", params=reflexdsl.resources.SPEED_1_2_PARAMS, target_speed=1.2)
 
-or through Gymnasium: `gymnasium.make("reflexdsl/H0918Residual-v0", topology=..., params=...)`. The topology
+or through Gymnasium: `gymnasium.make("reflexdsl/H0918Residual-v0", topology=..., params=...)`; N of them stepped
+together: `reflexdsl.envs.make_vector("residual", 16, params=...)`. The topology
 defaults to the shipped h0918_rs2.reflex (reflexdsl/resources.py), from any working directory.
 """
 
@@ -24,6 +25,14 @@ def make(mode: str = "reflex", **kwargs):
     return H0918WalkEnv(mode=mode, **kwargs)
 
 
+def make_vector(mode: str = "reflex", num_envs: int | None = None, **kwargs):
+    """Create `num_envs` walker envs as one Gymnasium vector env, stepped by one batched walker (see
+    envs/vector_env.py); each env is `make(mode, **kwargs)`'s env, bit for bit."""
+    from .vector_env import H0918VectorEnv
+
+    return H0918VectorEnv(mode, num_envs, **kwargs)
+
+
 def _register() -> None:
     for mode, env_id in ENV_IDS.items():
         if env_id not in gym.registry:
@@ -33,4 +42,4 @@ def _register() -> None:
 
 _register()
 
-__all__ = ["make", "ENV_IDS"]
+__all__ = ["make", "make_vector", "ENV_IDS"]

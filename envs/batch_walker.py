@@ -56,7 +56,7 @@ from .walker import (
 _NEAR = 1e-12  # relative band around a threshold inside which a reading is recomputed as Walker computes it
 _SPEED2_SURELY_BELOW = MAX_ABS_QVEL ** 2 * (1.0 - _NEAR)
 # what is copied out of an MjData after its step (besides its time), all in its main buffer
-READ_FIELDS = ("qpos", "qvel", "actuator_length", "actuator_velocity", "actuator_force", "xipos", "sensordata")
+READ_FIELDS = ("qpos", "qvel", "act", "actuator_length", "actuator_velocity", "actuator_force", "xipos", "sensordata")
 
 
 class BatchWalker:
@@ -90,7 +90,8 @@ class BatchWalker:
         self.control_dt = control_dt
         self.substeps = substeps_of(h.model, control_dt)
         self.strength = np.array([strength_of(w) for w in _per_env(weakness, E, "weakness", Mapping)])
-        self.models = self._models(self.strength)
+        self._by_strength: dict[bytes, mujoco.MjModel] = {}
+        self.models = [self._model_for(row) for row in self.strength]
         self.datas = [mujoco.MjData(m) for m in self.models]
         self.pushes = [list(p) for p in _per_env(pushes, E, "pushes", Push, sequence_item=True)]
         self._force_factor = np.array([h.force_factor(m) for m in self.models])
@@ -99,7 +100,7 @@ class BatchWalker:
         self.gait = GaitPhases(E, h.leg_length)  # thresholds: `gait`, else the kernel's (again at each reset)
         self._load_bands = np.zeros((E, 1, 2))  # round-off bands around the load thresholds
         for e in range(E):
-            self._set_gait(e, gait if gait is not None else self._kernel_gait(e))
+            self.set_gait(e, gait if gait is not None else self._kernel_gait(e))
         self.torso = h.body["torso"]
 
         # readings copied out of each MjData after its step: one row per env, `time` then one block per field
@@ -140,6 +141,8 @@ class BatchWalker:
         self.active = np.zeros(E, dtype=bool)  # reset and not ended: stepped by `step` (updated in place)
         self._active_rows = self.active[:, None]
         self._warning_counts = np.zeros((E, 3), dtype=np.int64)
+        # one Recorder (envs/recorder.py) per env, or None: each takes a row per control step, as Walker's does
+        self.recorders: list | None = None
         # what the physics loop needs of env e, looked up once: model, data, its controls, its excitation row,
         # the take of its readings and where they go
         self._env_items = []
@@ -148,21 +151,36 @@ class BatchWalker:
             self._env_items.append((self.models[e], d, d.ctrl[:18], self.excitation[e], window.take, columns,
                                     self._staged_rows[e]))
 
-    def _models(self, strength: np.ndarray) -> list[mujoco.MjModel]:
-        """One MjModel per distinct strength vector (a copy of the base model with its Fmax scaled)."""
-        by_strength: dict[bytes, mujoco.MjModel] = {}
-        out = []
-        for row in strength:
-            key = row.tobytes()
-            if key not in by_strength:
-                by_strength[key] = copy.copy(self.h.model)
-                self.h.apply_strength(by_strength[key], row)
-            out.append(by_strength[key])
-        return out
+    def _model_for(self, strength: np.ndarray) -> mujoco.MjModel:
+        """The MjModel of a strength vector: one copy of the base model per distinct vector, its Fmax scaled."""
+        key = np.asarray(strength, dtype=float).tobytes()
+        model = self._by_strength.get(key)
+        if model is None:
+            model = self._by_strength[key] = copy.copy(self.h.model)
+            self.h.apply_strength(model, strength)
+        return model
 
-    def _set_gait(self, e: int, thresholds: GaitThresholds) -> None:
-        self.gait.set_thresholds(e, thresholds)
-        self._load_bands[e] = _NEAR * np.abs(self.gait.load_thresholds[e])
+    def set_strength(self, env: int, strength: np.ndarray) -> None:
+        """Give env `env` the muscle strengths `strength` (18 Fmax scales, MUSCLES order) from its next reset on,
+        as `Walker.h.set_strength` does for one walker (the env's data steps with a model of those strengths)."""
+        strength = np.asarray(strength, dtype=float)
+        if strength.shape != (18,) or not (np.isfinite(strength).all() and (strength > 0).all()):
+            raise ValueError(f"strength must be 18 positive scales, got {strength!r}")
+        e = int(self.env_index(env)[0])
+        model = self._model_for(strength)
+        self.strength[e] = strength
+        self.models[e] = model
+        self._force_factor[e] = self.h.force_factor(model)
+        self._env_items[e] = (model, *self._env_items[e][1:])
+
+    def set_gait(self, env: int, thresholds: GaitThresholds) -> None:
+        """The gait thresholds of env `env` (a kernel's reset sets them again from its parameters)."""
+        self.gait.set_thresholds(env, thresholds)
+        self._load_bands[env] = _NEAR * np.abs(self.gait.load_thresholds[env])
+
+    def stop(self, envs) -> None:
+        """End the selected envs' episodes (e.g. on a time limit): they are not stepped until reset."""
+        self.active[self.env_index(envs)] = False
 
     def _kernel_gait(self, e: int) -> GaitThresholds:
         gait = self.kernel.gait
@@ -212,7 +230,9 @@ class BatchWalker:
             self._warning_counts[e] = warning_counts(d)
             self.error[e] = None
             if self.kernel is not None:
-                self._set_gait(e, self._kernel_gait(e))
+                self.set_gait(e, self._kernel_gait(e))
+            if self.recorders is not None and self.recorders[e] is not None:
+                self.recorders[e].clear()
         self.time[mask] = 0.0
         self.control_steps[mask] = 0
         if self.kernel is not None:
@@ -246,7 +266,7 @@ class BatchWalker:
                     self.error[e] = f"{why} at t = {self.time[e]:.3f} s"
                     stepped[e] = False
             np.copyto(self.excitation, u, where=stepped[:, None])
-        self._physics(stepped.nonzero()[0].tolist())
+        self._physics(stepped.nonzero()[0].tolist(), residual)
         self.control_steps += stepped
         np.multiply(self.control_steps, self.control_dt, out=self.time, where=stepped)
         healthy = self._healthy(stepped)
@@ -254,10 +274,11 @@ class BatchWalker:
         np.greater(healthy, self.fallen(), out=active)  # healthy and not fallen
         return active.copy()
 
-    def _physics(self, index: list[int]) -> None:
+    def _physics(self, index: list[int], residual: np.ndarray | None = None) -> None:
         """Controls, pushes, `substeps` physics steps and the readings of each env in `index`."""
         envs, pushes, times, n, step = self._env_items, self.pushes, self._staged[:, 0], self.substeps, mujoco.mj_step
         add = self._contacts.add
+        recorders = self.recorders
         self._contacts.clear()
         for e in index:
             m, d, ctrl, excitation, take, columns, row = envs[e]
@@ -266,6 +287,9 @@ class BatchWalker:
                 force = push_force(pushes[e], float(self.time[e]))
                 d.xfrc_applied[self.torso, 0] = -force  # backward (−x) on the torso COM
                 self.push_active[e] = force > 0
+            if recorders is not None and recorders[e] is not None:
+                recorders[e].record_state(self.h, d, self.time[e], self.foot_force[e], self.phase[e], self.torso,
+                                          excitation, None if residual is None else residual[e])
             step(m, d, n)
             take(columns, None, row, "clip")  # every reading at once; mode clip: out= is not buffered
             times[e] = d.time

@@ -165,6 +165,139 @@ def initial_state_from_extra(extra: dict, **overrides) -> InitialState:
     )
 
 
+# ---------------------------------------------------------------------------------------------------------------
+# What H0918WalkEnv and the vector env (envs/vector_env.py) share: the checks, the spaces, the start of an episode,
+# the action handling, the observation, the reward's inputs and the info. Both call these per env, so an env of the
+# vector env computes exactly what H0918WalkEnv computes.
+
+def check_mode(mode) -> None:
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
+
+
+def check_target_speed(target_speed) -> None:
+    if not (isinstance(target_speed, numbers.Real) and target_speed > 0 and math.isfinite(target_speed)):
+        raise ValueError(f"target speed must be a positive number of m/s, got {target_speed}")
+
+
+def episode_start(extra: dict, position_noise: float, velocity_noise: float,
+                  init_offsets: dict[str, float] | None, pelvis_height_offset: float | None,
+                  swap_legs: bool) -> InitialState:
+    """The initial state an episode starts from: the parameter file's (`extra`), unless the env's arguments say."""
+    init = initial_state_from_extra(extra, position_noise=position_noise, velocity_noise=velocity_noise)
+    if init_offsets is not None:
+        init.offsets = dict(init_offsets)
+    if pelvis_height_offset is not None:
+        init.pelvis_height_offset = float(pelvis_height_offset)
+    init.swap_legs = bool(swap_legs)
+    return init
+
+
+def draw_episode(rng: np.random.Generator, init: InitialState, random_swap: bool,
+                 randomization: Randomization | None, base_strength: np.ndarray):
+    """The draws of a reset, in their fixed order (the stance leg, then the scenario; the walker's reset draws
+    the noise after them): (initial state, None or (strength, extra pushes, the info's "scenario"))."""
+    if random_swap:
+        init = InitialState(init.offsets, init.pelvis_height_offset, init.position_noise, init.velocity_noise,
+                            swap_legs=bool(rng.random() < 0.5))
+    if randomization is None:
+        return init, None
+    strength, pushes = randomization.draw(rng, base_strength)
+    scenario = {"strength": {m: float(s) for m, s in zip(MUSCLES, strength, strict=True) if s != 1.0},
+                "pushes": [(p.force_N, p.start_s, p.period_s) for p in pushes]}
+    return init, (strength, pushes, scenario)
+
+
+def residual_names_of(mode: str, kernel) -> tuple[str, ...]:
+    names = tuple(kernel.residual_names) if mode == "residual" else ()
+    if mode == "residual" and not names:
+        raise ValueError("the topology declares no residual slots; add a `residual` block or pass residual=[...]")
+    return names
+
+
+def action_space_of(mode: str, residual_names: tuple[str, ...]) -> gym.spaces.Box:
+    if mode == "residual":
+        return gym.spaces.Box(-1.0, 1.0, shape=(len(residual_names),), dtype=np.float64)
+    if mode == "direct":
+        return gym.spaces.Box(0.0, 1.0, shape=(18,), dtype=np.float64)
+    return gym.spaces.Box(-1.0, 1.0, shape=(0,), dtype=np.float64)
+
+
+def reward_action_dim(action_space: gym.spaces.Box) -> int:
+    """d_a of the reward's muscle-count term: the action dimension; in reflex mode (no action) the number of
+    muscles, as in the reference gym where d_a = N."""
+    return int(action_space.shape[0]) or 18
+
+
+def residual_input(action: np.ndarray) -> np.ndarray:
+    """The residual action the kernel gets: clipped to [−1, 1]. A non-finite action goes unclipped (clipping
+    would turn ±inf into ±1): the kernel's NaN policy refuses it, which ends the episode with info["error"]
+    (docs/ENV.md)."""
+    return np.clip(action, -1.0, 1.0) if np.isfinite(action).all() else action
+
+
+def direct_input(action: np.ndarray) -> np.ndarray:
+    """The excitations of a direct action (the walker clips them to [0, 1]); NaN becomes 0."""
+    return np.nan_to_num(action, nan=0.0)
+
+
+def observe(out: np.ndarray, h, qpos: np.ndarray, qvel: np.ndarray, xipos: np.ndarray, act: np.ndarray,
+            length: np.ndarray, velocity: np.ndarray, force: np.ndarray, excitation: np.ndarray) -> None:
+    """Fill `out` with the observation (the layout of envs/observation.py) of one walker, out (OBS_DIM,) from
+    its MjData's qpos, qvel, xipos (bodies, 3) and act (18,) and its sensors and excitations (18,) each, or of a
+    batch, every argument with a leading axis of one row per env. Copies and exact elementwise arithmetic, and
+    the torso's quaternion by `math` row by row, so a batch row is one walker's observation bit for bit."""
+    o, b = out, OBS_BLOCKS
+    o[..., b["fiber_length"]] = length
+    o[..., b["fiber_velocity"]] = velocity
+    o[..., b["muscle_force"]] = force
+    o[..., b["excitation"]] = excitation
+    half_tilt = qpos[..., h.tilt_q] / 2
+    quat = o[..., b["torso_orientation_quat"]]  # about the figures' +z
+    quat[..., 1:3] = 0.0
+    if np.ndim(half_tilt) == 0:
+        quat[0], quat[3] = math.cos(half_tilt), math.sin(half_tilt)
+    else:
+        quat[:, 0] = [math.cos(t) for t in half_tilt.tolist()]
+        quat[:, 3] = [math.sin(t) for t in half_tilt.tolist()]
+    spin = o[..., b["torso_angular_velocity"]]
+    spin[..., :2] = 0.0
+    spin[..., 2] = qvel[..., h.tilt_v]
+    feet = o[..., b["feet_relative_position"]]
+    pelvis = xipos[..., h.body["pelvis"], :]
+    for k, name in enumerate(("calcn_l", "calcn_r")):  # foot COM − pelvis COM, figure frame (x, y, z)
+        d = xipos[..., h.body[name], :] - pelvis
+        feet[..., 3 * k] = d[..., 0]
+        feet[..., 3 * k + 1] = d[..., 2]
+        feet[..., 3 * k + 2] = -d[..., 1]
+    o[..., b["dof_position"]] = qpos[..., h.qpos_index]
+    o[..., _FORWARD_POSITION] = 0.0  # forward position removed, as in the reference gym
+    o[..., b["dof_velocity"]] = qvel[..., h.qvel_index]
+    o[..., b["activation"]] = act
+
+
+def walker_reward_terms(weights: RewardWeights, h, data, comv: np.ndarray, contact_load: float,
+                        excitation: np.ndarray, prev_excitation: np.ndarray, target_speed: float, action_dim: int,
+                        delta_p: np.ndarray | None, prev_delta_p: np.ndarray | None) -> dict[str, float]:
+    """The reward terms (envs/reward.py) of one walker after an env step, from its data and readings."""
+    d = data
+    return reward_terms(
+        weights, vx=float(comv[0]), target_speed=target_speed, contact_load=contact_load,
+        excitation=excitation, prev_excitation=prev_excitation, activation=d.act[:18],
+        action_dim=action_dim, limit_torques=h.limit_torques(d), pitch=float(d.qpos[h.tilt_q]),
+        pitch_rate=float(d.qvel[h.tilt_v]), vy=float(comv[1]), delta_p=delta_p, prev_delta_p=prev_delta_p)
+
+
+def step_info(terms: dict[str, float], com: np.ndarray, comv: np.ndarray, time: float, distance_start: float,
+              phase: np.ndarray) -> dict[str, Any]:
+    """One walker's info dict (without stop_reason and error): each reward term, time, speed, COM height,
+    distance from the reset and the gait phases."""
+    info: dict[str, Any] = {f"reward/{k}": v for k, v in terms.items()}
+    info.update(time=time, speed=float(comv[0]), com_height=float(com[1]), distance=float(com[0]) - distance_start,
+                phase=tuple(phase.tolist()))
+    return info
+
+
 class H0918WalkEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 40}
 
@@ -177,18 +310,14 @@ class H0918WalkEnv(gym.Env):
                  render_mode: str | None = None, render_size: tuple[int, int] = (640, 480),
                  init_offsets: dict[str, float] | None = None, pelvis_height_offset: float | None = None,
                  swap_legs: bool = False, randomize: dict | None = None):
-        if mode not in MODES:
-            raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
+        check_mode(mode)
         check_env_arguments(dict(
             duration_s=duration_s, control_dt=control_dt, frame_skip=frame_skip, residual=residual, reward=reward,
             position_noise=position_noise, velocity_noise=velocity_noise, random_swap=random_swap, pushes=pushes,
             weakness=weakness, record=record, render_mode=render_mode, render_size=render_size,
             init_offsets=init_offsets, pelvis_height_offset=pelvis_height_offset, swap_legs=swap_legs,
             randomize=randomize))
-        if not (isinstance(target_speed, numbers.Real) and target_speed > 0 and math.isfinite(target_speed)):
-            raise ValueError(f"target speed must be a positive number of m/s, got {target_speed}")
-        if duration_s <= 0 or frame_skip < 1:
-            raise ValueError("duration must be > 0 s and frame_skip >= 1")
+        check_target_speed(target_speed)
         self.mode = mode
         self.target_speed = float(target_speed)
         self.duration_s = float(duration_s)
@@ -199,31 +328,16 @@ class H0918WalkEnv(gym.Env):
         self.param_extra = extra
         self.walker = Walker(self.kernel if mode != "direct" else None, control_dt=control_dt, weakness=weakness,
                              pushes=pushes or [], gait=GaitThresholds.from_mapping(dict(self.kernel.gait)))
-        self.init = initial_state_from_extra(extra, position_noise=position_noise, velocity_noise=velocity_noise)
-        if init_offsets is not None:
-            self.init.offsets = dict(init_offsets)
-        if pelvis_height_offset is not None:
-            self.init.pelvis_height_offset = float(pelvis_height_offset)
-        self.init.swap_legs = bool(swap_legs)
+        self.init = episode_start(extra, position_noise, velocity_noise, init_offsets, pelvis_height_offset, swap_legs)
         self.random_swap = random_swap
         # training-only scenario randomization (envs/randomization.py): drawn per episode on top of these
         self.randomization = Randomization.from_mapping(randomize) if randomize is not None else None
         self._base_strength = self.walker.strength.copy()
         self._base_pushes = list(self.walker.pushes)
         self.weights = RewardWeights.from_mapping(reward or {})
-        self.residual_names = tuple(self.kernel.residual_names) if mode == "residual" else ()
-        if mode == "residual" and not self.residual_names:
-            raise ValueError("the topology declares no residual slots; add a `residual` block or pass residual=[...]")
-        if mode == "residual":
-            k = len(self.residual_names)
-            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(k,), dtype=np.float64)
-        elif mode == "direct":
-            self.action_space = gym.spaces.Box(0.0, 1.0, shape=(18,), dtype=np.float64)
-        else:
-            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(0,), dtype=np.float64)
-        # d_a of the reward's muscle-count term: the action dimension; in reflex mode (no action) the
-        # number of muscles, as in the reference gym where d_a = N
-        self.action_dim = int(self.action_space.shape[0]) or 18
+        self.residual_names = residual_names_of(mode, self.kernel)
+        self.action_space = action_space_of(mode, self.residual_names)
+        self.action_dim = reward_action_dim(self.action_space)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)
         self.recorder = Recorder(self.residual_names) if record else None
         self.walker.recorder = self.recorder
@@ -238,18 +352,13 @@ class H0918WalkEnv(gym.Env):
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        init = self.init
-        if self.random_swap:
-            init = InitialState(init.offsets, init.pelvis_height_offset, init.position_noise, init.velocity_noise,
-                                swap_legs=bool(self.np_random.random() < 0.5))
+        init, drawn = draw_episode(self.np_random, self.init, self.random_swap, self.randomization, self._base_strength)
         scenario = None
-        if self.randomization is not None:
-            strength, pushes = self.randomization.draw(self.np_random, self._base_strength)
+        if drawn is not None:
+            strength, pushes, scenario = drawn
             self.walker.strength = strength
             self.walker.h.set_strength(strength)
             self.walker.pushes = self._base_pushes + pushes
-            scenario = {"strength": {m: float(s) for m, s in zip(MUSCLES, strength) if s != 1.0},
-                        "pushes": [(p.force_N, p.start_s, p.period_s) for p in pushes]}
         self.walker.reset(init, self.target_speed, self.np_random)
         self._steps = 0
         self._delta_p[:] = 0.0
@@ -268,15 +377,13 @@ class H0918WalkEnv(gym.Env):
         if self.mode == "residual":
             if action.shape != (len(self.residual_names),):
                 raise ValueError(f"residual action must have {len(self.residual_names)} values, got {action.shape}")
-            # a non-finite action goes to the kernel unclipped (clipping would turn ±inf into ±1): its NaN policy
-            # refuses it, which ends the episode with info["error"] (docs/ENV.md)
-            residual = (np.clip(action, -1.0, 1.0) if np.isfinite(action).all() else action).reshape(1, -1)
+            residual = residual_input(action).reshape(1, -1)
             self._prev_delta_p[:] = self._delta_p
             self._delta_p[:] = self.kernel.residual_scale * np.asarray(self.kernel.residual_nominal) * residual[0]
         elif self.mode == "direct":
             if action.shape != (18,):
                 raise ValueError(f"direct action must have 18 excitations, got {action.shape}")
-            excitation = np.nan_to_num(action, nan=0.0)
+            excitation = direct_input(action)
         prev_excitation = walker.excitation.copy()
         alive = True
         for _ in range(self.frame_skip):
@@ -304,40 +411,21 @@ class H0918WalkEnv(gym.Env):
 
     def _reward_terms(self, prev_excitation: np.ndarray, comv: np.ndarray) -> dict[str, float]:
         w = self.walker
-        d, h = w.data, w.h
-        return reward_terms(
-            self.weights, vx=float(comv[0]), target_speed=self.target_speed, contact_load=w.contact_load(),
-            excitation=w.excitation, prev_excitation=prev_excitation, activation=w.activations(),
-            action_dim=self.action_dim, limit_torques=w.limit_torques(), pitch=float(d.qpos[h.tilt_q]),
-            pitch_rate=float(d.qvel[h.tilt_v]), vy=float(comv[1]),
-            delta_p=self._delta_p if self.mode == "residual" else None,
-            prev_delta_p=self._prev_delta_p if self.mode == "residual" else None)
+        residual = self.mode == "residual"
+        return walker_reward_terms(self.weights, w.h, w.data, comv, w.contact_load(), w.excitation, prev_excitation,
+                                   self.target_speed, self.action_dim, self._delta_p if residual else None,
+                                   self._prev_delta_p if residual else None)
 
     def _info(self, terms: dict[str, float], com: np.ndarray, comv: np.ndarray) -> dict[str, Any]:
         w = self.walker
-        info: dict[str, Any] = {f"reward/{k}": v for k, v in terms.items()}
-        info.update(time=w.time, speed=float(comv[0]), com_height=float(com[1]),
-                    distance=float(com[0]) - self._distance_start,
-                    phase=tuple(w.phase[0].tolist()))
-        return info
+        return step_info(terms, com, comv, w.time, self._distance_start, w.phase[0])
 
     def _observation(self) -> np.ndarray:
         w = self.walker
-        d, h, s = w.data, w.h, w.sensors
-        o, b = self._obs, OBS_BLOCKS
-        o[b["fiber_length"]] = s["length"][0]
-        o[b["fiber_velocity"]] = s["velocity"][0]
-        o[b["muscle_force"]] = s["force"][0]
-        o[b["excitation"]] = w.excitation
-        tilt = d.qpos[h.tilt_q]
-        o[b["torso_orientation_quat"]] = (math.cos(tilt / 2), 0.0, 0.0, math.sin(tilt / 2))  # about the figures' +z
-        o[b["torso_angular_velocity"]] = (0.0, 0.0, d.qvel[h.tilt_v])
-        o[b["feet_relative_position"]] = h.feet_relative_positions(d)
-        o[b["dof_position"]] = d.qpos[h.qpos_index]
-        o[_FORWARD_POSITION] = 0.0  # forward position removed, as in the reference gym
-        o[b["dof_velocity"]] = d.qvel[h.qvel_index]
-        o[b["activation"]] = d.act[:18]
-        return o.copy()
+        d, s = w.data, w.sensors
+        observe(self._obs, w.h, d.qpos, d.qvel, d.xipos, d.act[:18], s["length"][0], s["velocity"][0], s["force"][0],
+                w.excitation)
+        return self._obs.copy()
 
     # ------------------------------------------------------------------ extras
     def trajectory(self, meta: dict | None = None):

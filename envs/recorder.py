@@ -31,16 +31,21 @@ class Recorder:
         return names
 
     def record(self, walker, residual: np.ndarray | None) -> None:
-        h, d = walker.h, walker.data
+        self.record_state(walker.h, walker.data, walker.time, walker.foot_force, walker.phase[0], walker.torso,
+                          walker.excitation, residual)
+
+    def record_state(self, h, d, time: float, foot_force: np.ndarray, phase: np.ndarray, torso: int,
+                     excitation: np.ndarray, residual: np.ndarray | None) -> None:
+        """One row from one walker's data `d` and readings (a `Walker`'s, or one env's of a `BatchWalker`)."""
         com, comv = h.com(d)
         row = np.concatenate([
-            [walker.time],
+            [time],
             d.qpos[h.qpos_index], d.qvel[h.qvel_index],
             com, comv,
-            walker.foot_force.reshape(-1),
-            walker.phase[0],
-            [-d.xfrc_applied[walker.torso, 0]],
-            walker.excitation, d.act[:18], -d.actuator_force[:18],
+            foot_force.reshape(-1),
+            phase,
+            [-d.xfrc_applied[torso, 0]],
+            excitation, d.act[:18], -d.actuator_force[:18],
             h.limit_torques(d),
             (np.asarray(residual).reshape(-1) if residual is not None else np.zeros(len(self.residual_names))),
         ])

@@ -65,18 +65,35 @@ def reward_terms(w: RewardWeights, *, vx: float, target_speed: float, contact_lo
                  limit_torques: np.ndarray, pitch: float, pitch_rate: float, vy: float,
                  delta_p: np.ndarray | None, prev_delta_p: np.ndarray | None) -> dict[str, float]:
     """Each term already multiplied by its signed coefficient; the reward is their sum."""
-    n = excitation.shape[0]
+    residual_change = None
+    if delta_p is not None and prev_delta_p is not None and delta_p.size:
+        residual_change = float(np.sum((delta_p - prev_delta_p) ** 2))
+    return terms_from_sums(
+        w, vx=vx, target_speed=target_speed, contact_load=contact_load,
+        excitation_change=float(np.sum((excitation - prev_excitation) ** 2)), muscles=excitation.shape[0],
+        active_muscles=float(np.count_nonzero(activation > w.activation_threshold)), action_dim=action_dim,
+        joint_limit=float(np.mean(np.abs(limit_torques))), pitch=pitch, pitch_rate=pitch_rate, vy=vy,
+        residual_change=residual_change)
+
+
+def terms_from_sums(w: RewardWeights, *, vx: float, target_speed: float, contact_load: float,
+                    excitation_change: float, muscles: int, active_muscles: float, action_dim: int,
+                    joint_limit: float, pitch: float, pitch_rate: float, vy: float,
+                    residual_change: float | None) -> dict[str, float]:
+    """`reward_terms` from the sums over muscles, joints and slots it needs (a batch computes them for every env
+    at once, `np.sum(..., axis=1)` rounding each row as `np.sum` rounds one): Σ(e − e_prev)², the number of
+    muscles active above the threshold, mean |limit torque|, Σ(Δp − Δp_prev)² (None without residual slots)."""
     terms = {
         "speed": w.speed * speed_reward(vx, target_speed, w.speed_sharpness, w.speed_two_sided > 0),
         "grf": -w.grf * max(0.0, contact_load - w.grf_threshold_bw),
-        "excitation_change": -w.excitation_change * float(np.sum((excitation - prev_excitation) ** 2)) / n,
-        "muscle_count": -w.muscle_count * float(np.count_nonzero(activation > w.activation_threshold)) / action_dim,
-        "joint_limit": -w.joint_limit * float(np.mean(np.abs(limit_torques))),
+        "excitation_change": -w.excitation_change * excitation_change / muscles,
+        "muscle_count": -w.muscle_count * active_muscles / action_dim,
+        "joint_limit": -w.joint_limit * joint_limit,
         "pitch": -w.pitch * (pitch - w.target_pitch) ** 2,
         "pitch_rate": -w.pitch_rate * pitch_rate ** 2,
         "vertical_com_velocity": -w.vertical_com_velocity * vy ** 2,
         "residual_change": 0.0,
     }
-    if delta_p is not None and prev_delta_p is not None and delta_p.size:
-        terms["residual_change"] = -w.residual_change * float(np.sum((delta_p - prev_delta_p) ** 2)) / 4.0
+    if residual_change is not None:
+        terms["residual_change"] = -w.residual_change * residual_change / 4.0
     return terms

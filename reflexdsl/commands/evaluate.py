@@ -3,6 +3,7 @@ episode from the same initial states, scored by the same reward."""
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from reflexdsl.agents.config import EVAL_SEED_OFFSET
@@ -11,7 +12,13 @@ from reflexdsl.fileio import write_json_atomic
 
 from . import options
 from .common import command_parser
-from .scenario import add_scenario_arguments, load_policy_for_user, make_walker_env, scenario_from_args
+from .scenario import (
+    add_scenario_arguments,
+    load_policy_for_user,
+    make_walker_env,
+    make_walker_vector_env,
+    scenario_from_args,
+)
 
 EXAMPLES = """examples:
   reflexdsl evaluate policies/residual_h0918_rs2_speed1.2/policy.ckpt
@@ -48,7 +55,16 @@ def register(subparsers) -> None:
                         "reward than a = 0, the smallest speed error")
     p.add_argument("--from-step", type=int, default=0, metavar="N", help="with --checkpoints: skip earlier ones")
     p.add_argument("--json", metavar="FILE", help="also write every episode and the summary as JSON")
+    p.add_argument("--batch", type=int, default=DEFAULT_BATCH, metavar="N",
+                   help=f"episodes run side by side in one vector env (default {DEFAULT_BATCH}, or fewer when "
+                        "there are fewer episodes); each episode's numbers are those it has alone")
+    # one env, one episode at a time (the path before the vector env; the tests compare the two)
+    p.add_argument("--no-batch", action="store_true", help=argparse.SUPPRESS)
     p.set_defaults(func=run)
+
+
+DEFAULT_BATCH = 32  # envs per vector env (fewer when there are fewer episodes): 6 % less CPU than 16 for 20 episodes
+MAX_BATCH = 1024
 
 
 def run(args) -> int:
@@ -58,14 +74,14 @@ def run(args) -> int:
         raise UserError(f"--episodes must be at least 1, got {args.episodes}")
     options.check_all(args, {"--episodes": options.whole(1, 100_000),
                              "--first-seed": options.whole(0, options.MAX_SEED - 100_000),
-                             "--from-step": options.whole(0)})
+                             "--from-step": options.whole(0), "--batch": options.whole(1, MAX_BATCH)})
     options.output_path(args.json, "--json")
     if args.first_seed is None:
         args.first_seed = EVAL_SEED_OFFSET if args.checkpoints else 0
     if args.checkpoints:
         return _choose_checkpoint(args)
     policy = _residual_policy(args.policy)
-    env, setting = _residual_env(args, policy)
+    env, setting = _residual_env(args, policy, 2 * args.episodes)  # the policy's episodes and a = 0's
     try:
         episodes, summary = compare_with_nominal(policy, env, _seeds(args), args.speed)
     finally:
@@ -93,11 +109,12 @@ def _choose_checkpoint(args) -> int:
         raise UserError(f"no checkpoint at or after step {args.from_step} in {run_dir / 'checkpoints'}",
                         hint="keep every checkpoint with `reflexdsl train --keep-checkpoints 0`", exit_code=1)
     first = _residual_policy(found[0][1])
-    env, setting = _residual_env(args, first)
+    env, setting = _residual_env(args, first, args.episodes)
     seeds = _seeds(args)
     rows = []
     try:
-        nominal = comparison.score_episodes(env, comparison.nominal_action(first.act_dim), seeds, args.speed)
+        zero = None if args.batch_envs else comparison.nominal_action(first.act_dim)
+        nominal = comparison.score_episodes(env, zero, seeds, args.speed)
         n = comparison.summarize(nominal)
         print(f"run      {run_dir}: {len(found)} checkpoint{'s' if len(found) > 1 else ''} from step {found[0][0]}, "
               f"starts {seeds.start}..{seeds.stop - 1}")
@@ -136,9 +153,11 @@ def _residual_policy(path):
     return policy
 
 
-def _residual_env(args, policy):
-    """The residual env the comparison runs in, from the policy's training settings and the options; fills
-    args.speed and args.noise. Returns (env, the settings as recorded in --json)."""
+def _residual_env(args, policy, episodes: int):
+    """The residual env the comparison runs in, from the policy's training settings and the options: a vector
+    env of min(--batch, episodes) envs (autoreset disabled: an env whose episode ended waits to be refilled),
+    or with --no-batch the single env; fills args.speed, args.noise and args.batch_envs (0: the single env).
+    Returns (env, the settings as recorded in --json)."""
     from reflexdsl.agents.comparison import comparison_setting
 
     where = comparison_setting(policy.config, params=args.params, speed=args.speed, noise=args.noise, legs=args.legs)
@@ -149,12 +168,20 @@ def _residual_env(args, policy):
             raise UserError(f"{path}: the policy's {label} is not here", hint="run from the directory it was trained "
                             "in, or give --params", exit_code=1)
     pushes, weakness = scenario_from_args(args)
-    env = make_walker_env("residual", topology, params, args.speed, args.duration, pushes, weakness, None,
-                          args.noise, swap_legs=legs == "left", random_swap=legs == "random")
-    if env.action_space.shape != (policy.act_dim,):
+    args.batch_envs = 0 if args.no_batch else min(args.batch, episodes)
+    if args.batch_envs:
+        env = make_walker_vector_env("residual", args.batch_envs, topology, params, args.speed, args.duration,
+                                     pushes, weakness, args.noise, swap_legs=legs == "left",
+                                     random_swap=legs == "random")
+        actions = env.single_action_space.shape
+    else:
+        env = make_walker_env("residual", topology, params, args.speed, args.duration, pushes, weakness, None,
+                              args.noise, swap_legs=legs == "left", random_swap=legs == "random")
+        actions = env.action_space.shape
+    if actions != (policy.act_dim,):
         env.close()
         raise UserError(f"{args.policy}: the policy gives {policy.act_dim} actions, the env expects "
-                        f"{env.action_space.shape[0]}", exit_code=1)
+                        f"{actions[0]}", exit_code=1)
     return env, {"topology": topology, "params": params, "speed": args.speed, "duration_s": args.duration,
                  "noise": list(args.noise), "legs": legs, "pushes": [vars(p) for p in pushes] if pushes else [],
                  "weakness": weakness}

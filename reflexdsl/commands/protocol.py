@@ -29,7 +29,10 @@ def register(subparsers) -> None:
         examples=EXAMPLES)
     p.add_argument("protocol", metavar="FILE", help="a protocol file (.toml), e.g. protocols/quick.toml")
     p.add_argument("--out", required=True, metavar="DIR", help="run folder: the episode cache and the report")
-    p.add_argument("--workers", type=int, help="parallel episodes (default: the number of CPUs)")
+    p.add_argument("--workers", type=int, help="worker processes (default: the number of CPUs)")
+    p.add_argument("--batch", type=int, default=16, metavar="N",
+                   help="episodes each worker runs side by side in one vector env (default 16, fewer when that "
+                        "keeps every worker busy; 1: one env per episode); an episode's result does not depend on it")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local process pool (default) or Ray (pip install '.[ray]')")
     p.add_argument("--ray-address", help="with --backend ray: the cluster to join (default: start one here)")
@@ -46,6 +49,8 @@ def run(args) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers must be at least 1, got {args.workers}")
+    if not 1 <= args.batch <= 1024:
+        raise UserError(f"--batch must be a whole number in [1, 1024], got {args.batch}")
     protocol = load_protocol(args.protocol)
     if not args.plan:
         try:
@@ -71,7 +76,7 @@ def run(args) -> int:
     if not args.report_only:
         try:
             stats = run_plan(plan, args.out, workers=args.workers, backend=args.backend,
-                             progress=not args.no_progress, ray_address=args.ray_address)
+                             progress=not args.no_progress, ray_address=args.ray_address, batch=args.batch)
         except Interrupted as exc:
             print(f"interrupted: {exc.done} of {exc.total} episodes are cached in {cache.folder}; rerun the same "
                   "command to continue", file=sys.stderr)

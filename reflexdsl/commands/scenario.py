@@ -96,8 +96,6 @@ def parse_weakness(items: list[str]) -> dict[str, float]:
     return out
 
 
-
-
 def make_walker_env(mode, topology, params, speed, duration, pushes, weakness, residual, noise, *, record=False,
                     render=False, swap_legs=False, random_swap=False):
     """The walker env for `walk` and `evaluate`; a bad setting becomes a UserError."""
@@ -109,4 +107,21 @@ def make_walker_env(mode, topology, params, speed, duration, pushes, weakness, r
                     position_noise=noise[0], velocity_noise=noise[1], record=record,
                     render_mode="rgb_array" if render else None, swap_legs=swap_legs, random_swap=random_swap)
     except ValueError as exc:  # reflexdsl.ReflexError is a UserError and passes through
+        raise UserError(str(exc)) from None
+
+
+def make_walker_vector_env(mode, num_envs, topology, params, speed, duration, pushes, weakness, noise, *,
+                           swap_legs=False, random_swap=False):
+    """`make_walker_env`'s env as a vector env of `num_envs` (envs/vector_env.py) whose ended envs wait to be
+    reset (autoreset disabled), for running many episodes side by side; a bad setting becomes a UserError."""
+    from gymnasium.vector import AutoresetMode
+
+    from reflexdsl.envs import make_vector
+
+    try:
+        return make_vector(mode, num_envs, topology=topology, params=params, target_speed=speed,
+                           duration_s=duration, pushes=pushes, weakness=weakness, position_noise=noise[0],
+                           velocity_noise=noise[1], swap_legs=swap_legs, random_swap=random_swap,
+                           autoreset_mode=AutoresetMode.DISABLED)
+    except ValueError as exc:
         raise UserError(str(exc)) from None

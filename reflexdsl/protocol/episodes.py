@@ -206,18 +206,23 @@ def _env_for(spec: dict):
     return env
 
 
-def _actor(spec: dict, env):
-    if spec["policy"] is None:
-        shape = env.action_space.shape
-        return lambda obs: np.zeros(shape)
-    policy = _POLICIES.get(spec["policy"])
+def _policy(path: str):
+    policy = _POLICIES.get(path)
     if policy is None:
         from reflexdsl.agents.threads import setup_torch_threads
 
         setup_torch_threads(1)
         from reflexdsl.agents.policy import load_policy
 
-        policy = _POLICIES[spec["policy"]] = load_policy(spec["policy"])
+        policy = _POLICIES[path] = load_policy(path)
+    return policy
+
+
+def _actor(spec: dict, env):
+    if spec["policy"] is None:
+        shape = env.action_space.shape
+        return lambda obs: np.zeros(shape)
+    policy = _policy(spec["policy"])
     if env.action_space.shape != (policy.act_dim,):
         raise UserError(f"{spec['policy']}: the policy gives {policy.act_dim} actions, the env expects "
                         f"{env.action_space.shape[0]}", exit_code=1)
@@ -227,15 +232,48 @@ def _actor(spec: dict, env):
 def run_one(job: tuple[str, dict, str]) -> dict:
     """Run one episode, write its trajectory and result into the cache folder, return the result."""
     from reflexdsl.agents.evaluation import run_episode, walk_outcome
-    from reflexdsl.analysis.gait import analyse
 
     key, spec, folder = job
-    folder = Path(folder)
     started = time.perf_counter()
     env = _env_for(spec)
     run = run_episode(env, _actor(spec, env), spec["seed"])
-    outcome = walk_outcome(env, run)
     traj = env.trajectory({"target_speed_m_s": spec["speed"], "name": key})
+    return _finish(key, spec, run, walk_outcome(env, run), traj, env.residual_names, env.kernel.residual_params,
+                   time.perf_counter() - started, Path(folder))
+
+
+def run_batch(batch: tuple[list[tuple[str, dict]], str, int], results: list | None = None) -> list[dict]:
+    """Run the episodes of `batch` (keys and specs of one mode, topology and policy; the cache folder; the
+    vector env's size) side by side in one vector env, each env refilled with the next episode as its own
+    ends; write each episode into the cache as it ends, as `run_one` does (the same files, to the last bit:
+    only wall_s and pid differ). Returns the results in the batch's order, also filled into `results` (one
+    entry per episode) as they come, so a caller keeps those that ended should a later one fail."""
+    from reflexdsl.agents.evaluation import EpisodeJob, episode_outcome, run_batched_episodes
+
+    jobs, folder, size = batch
+    if results is None:
+        results = [None] * len(jobs)
+    first = jobs[0][1]
+    venv = _vector_env_for(first, max(size, len(jobs)))
+    actor = _rows_actor(first, venv)
+
+    def finish(j: int, e: int, run: dict) -> None:
+        key, spec = jobs[j]
+        traj = venv.trajectory(e, {"target_speed_m_s": spec["speed"], "name": key})
+        results[j] = _finish(key, spec, run, episode_outcome(run, run["survived_s"]), traj, venv.residual_names,
+                             venv.kernel.residual_params, run["wall_s"], Path(folder))
+
+    run_batched_episodes(venv, [EpisodeJob(spec["seed"], actor, _settings(spec)) for _, spec in jobs], finish)
+    return results  # type: ignore[return-value]
+
+
+def _finish(key: str, spec: dict, run: dict, outcome: dict, traj: Trajectory, residual_names, residual_params,
+            wall_s: float, folder: Path) -> dict:
+    """An ended episode's result and the trajectory columns the report needs, written into the cache; its
+    wall_s is `wall_s` (the episode's time so far) plus this."""
+    from reflexdsl.analysis.gait import analyse
+
+    started = time.perf_counter()
     kept = {n: v for n, v in traj.columns.items() if n in KEPT_COLUMNS or n.startswith(KEPT_PREFIXES)}
     traj = Trajectory(traj.time, kept, dict(traj.meta))
     residual_rms = {n.removeprefix("residual."): float(np.sqrt(np.mean(v ** 2))) if len(v) else 0.0
@@ -250,11 +288,54 @@ def run_one(job: tuple[str, dict, str]) -> dict:
               "stop_reason": run["info"].get("stop_reason") if run["fell"] else None,
               "distance_m": float(outcome["distance"]), "speed_m_s": float(outcome["speed"]),
               "steps": int(run["length"]), "return": float(run["return"]), "residual_rms": residual_rms,
-              "residual_params": dict(zip(env.residual_names, env.kernel.residual_params, strict=True))
+              "residual_params": dict(zip(residual_names, residual_params, strict=True))
               if spec["mode"] == "residual" else {},
               "metrics": metrics, "analysis_error": analysis_error,
-              "wall_s": time.perf_counter() - started, "pid": os.getpid()}
+              "wall_s": wall_s + time.perf_counter() - started, "pid": os.getpid()}
     folder.mkdir(parents=True, exist_ok=True)
     traj.save(folder / f"{key}.npz")
     write_json_atomic(folder / f"{key}.json", result)
     return result
+
+
+# per process: a vector env by mode and topology (its envs are configured for each episode) and its size
+_VECTOR_ENVS: dict[tuple[str, str], Any] = {}
+
+
+def _settings(spec: dict) -> dict:
+    """The walker env's settings of an episode (everything but its mode, topology, policy and seed)."""
+    from reflexdsl.envs.walker import Push
+
+    return dict(params=spec["params"], target_speed=spec["speed"], duration_s=spec["duration_s"],
+                pushes=[Push(**p) for p in spec["pushes"]], weakness=spec["weakness"] or None,
+                position_noise=spec["noise"][0], velocity_noise=spec["noise"][1], swap_legs=spec["legs"] == "left",
+                random_swap=spec["legs"] == "random")
+
+
+def _vector_env_for(spec: dict, size: int):
+    from gymnasium.vector import AutoresetMode
+
+    from reflexdsl.envs import make_vector
+
+    key = (spec["mode"], spec["topology"])
+    venv = _VECTOR_ENVS.get(key)
+    if venv is None or venv.num_envs < size:
+        try:
+            venv = make_vector(spec["mode"], size, topology=spec["topology"], record=True,
+                               autoreset_mode=AutoresetMode.DISABLED)
+        except ValueError as exc:
+            raise UserError(str(exc), exit_code=1) from None
+        _VECTOR_ENVS.clear()  # one at a time: the walkers of another mode are not needed by this batch's order
+        _VECTOR_ENVS[key] = venv
+    return venv
+
+
+def _rows_actor(spec: dict, venv):
+    """The batch's actor on many observations at once: None (a = 0, or no action) or the policy's act_rows."""
+    if spec["policy"] is None:
+        return None
+    policy = _policy(spec["policy"])
+    if venv.single_action_space.shape != (policy.act_dim,):
+        raise UserError(f"{spec['policy']}: the policy gives {policy.act_dim} actions, the env expects "
+                        f"{venv.single_action_space.shape[0]}", exit_code=1)
+    return policy.act_rows

@@ -1,9 +1,12 @@
 """Running a protocol's episodes: what the cache lacks, in parallel (a local process pool, or Ray), with a
-progress bar and an ETA. Each worker writes its episode into the cache itself, so Ctrl-C or a crash loses only
-the episodes still running; a rerun continues from there."""
+progress bar and an ETA. Each task is a batch: episodes of one mode, topology and policy, run side by side in
+one vector env (`run_batch`; `batch` 1: one env per episode, `run_one`). Each worker writes every episode into
+the cache itself as it ends, so Ctrl-C or a crash loses only the episodes still running; a rerun continues from
+there."""
 
 from __future__ import annotations
 
+import math
 import multiprocessing as mp
 import os
 import signal
@@ -14,7 +17,9 @@ from dataclasses import dataclass
 
 from reflexdsl.errors import UserError
 
-from .episodes import Cache, Episode, Plan, run_one
+from .episodes import Cache, Episode, Plan, run_batch, run_one
+
+DEFAULT_BATCH = 16  # episodes side by side in one worker's vector env
 
 
 class Interrupted(Exception):
@@ -45,13 +50,32 @@ def run_safely(job: tuple[str, dict, str]) -> dict:
         return {"key": job[0], "error": f"{type(exc).__name__}: {exc}"}
 
 
+def run_batch_safely(batch: tuple[list[tuple[str, dict]], str, int]) -> list[dict]:
+    """`run_batch`, a failure returned as {"key", "error"} for each episode of the batch that did not end
+    (those that did are cached and returned as usual); a batch of one runs `run_one`."""
+    jobs, folder, size = batch
+    if size == 1 and len(jobs) == 1:
+        return [run_safely((jobs[0][0], jobs[0][1], folder))]
+    results: list[dict | None] = [None] * len(jobs)
+    try:
+        run_batch(batch, results)
+    except UserError as exc:
+        message = exc.message
+    except Exception as exc:  # a bug or a simulator failure must not end the other batches
+        message = f"{type(exc).__name__}: {exc}"
+    else:
+        return results  # type: ignore[return-value]
+    return [r if r is not None else {"key": key, "error": message} for r, (key, _) in zip(results, jobs, strict=True)]
+
+
 def _init_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's: it stops the pool
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def run_plan(plan: Plan, out_dir, workers: int | None = None, backend: str = "local", progress: bool = True,
-             on_result: Callable[[dict], None] | None = None, ray_address: str | None = None) -> RunStats:
+             on_result: Callable[[dict], None] | None = None, ray_address: str | None = None,
+             batch: int = DEFAULT_BATCH) -> RunStats:
     cache = Cache(out_dir)
     unique = plan.unique()
     todo = [e for e in unique if not cache.has(e.key)]
@@ -65,8 +89,9 @@ def run_plan(plan: Plan, out_dir, workers: int | None = None, backend: str = "lo
 
         bar = tqdm(total=len(unique), initial=cached, unit="episode", dynamic_ncols=True, file=sys.stderr,
                    desc="episodes", smoothing=0.1)
-    jobs = [(e.key, e.spec, str(cache.folder)) for e in _order(todo)]
-    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs) or 1))
+    workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
+    jobs = batches(_order(todo), batch, workers, str(cache.folder))
+    workers = min(workers, len(jobs) or 1)
 
     def done(result: dict) -> None:
         if "error" in result:
@@ -87,13 +112,15 @@ def run_plan(plan: Plan, out_dir, workers: int | None = None, backend: str = "lo
             raise UserError(f"unknown backend {backend!r}", hint="use --backend local or --backend ray")
         elif workers == 1:
             for job in jobs:
-                done(run_safely(job))
+                for result in run_batch_safely(job):
+                    done(result)
         else:
             context = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
             pool = context.Pool(workers, initializer=_init_worker, maxtasksperchild=None)
             try:
-                for result in pool.imap_unordered(run_safely, jobs, chunksize=1):
-                    done(result)
+                for results in pool.imap_unordered(run_batch_safely, jobs, chunksize=1):
+                    for result in results:
+                        done(result)
                 pool.close()
             finally:
                 pool.terminate()
@@ -101,7 +128,7 @@ def run_plan(plan: Plan, out_dir, workers: int | None = None, backend: str = "lo
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()
-        raise Interrupted(cached + len(times), len(unique)) from None
+        raise Interrupted(sum(cache.has(e.key) for e in unique), len(unique)) from None
     finally:
         if bar is not None:
             bar.close()
@@ -113,6 +140,24 @@ def _order(episodes: list[Episode]) -> list[Episode]:
     return sorted(episodes, key=lambda e: (e.controller, e.condition, e.start))
 
 
+def batches(episodes: list[Episode], batch: int, workers: int, folder: str) -> list[tuple[list, str, int]]:
+    """The tasks of a run: the episodes, grouped by what one vector env shares (mode, topology, policy), in
+    batches of at most `batch`, fewer when that keeps every worker busy; each task is (its (key, spec) pairs,
+    the cache folder, the vector env's size)."""
+    if batch < 1:
+        raise UserError(f"batch must be at least 1, got {batch}")
+    size = max(1, min(batch, math.ceil(len(episodes) / workers))) if episodes else 1
+    groups: dict[tuple, list[Episode]] = {}
+    for e in episodes:
+        groups.setdefault((e.spec["mode"], e.spec["topology"], e.spec["policy"]), []).append(e)
+    tasks = []
+    for group in groups.values():
+        for start in range(0, len(group), size):
+            chunk = group[start:start + size]
+            tasks.append(([(e.key, e.spec) for e in chunk], folder, size))
+    return tasks
+
+
 def _run_ray(jobs, workers: int, done, address: str | None) -> None:
     try:
         import ray
@@ -121,12 +166,13 @@ def _run_ray(jobs, workers: int, done, address: str | None) -> None:
     if not ray.is_initialized():
         ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
                  log_to_driver=False, configure_logging=False)
-    remote = ray.remote(num_cpus=1)(run_safely)
+    remote = ray.remote(num_cpus=1)(run_batch_safely)
     pending = [remote.remote(job) for job in jobs]
     try:
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
-            done(ray.get(ready[0]))
+            for result in ray.get(ready[0]):
+                done(result)
     except KeyboardInterrupt:
         for ref in pending:
             ray.cancel(ref, force=True)

@@ -126,3 +126,35 @@ def test_checkpoints_bad_inputs(runs, capsys, fails):
           "no checkpoint at or after step 900", "--keep-checkpoints 0")
     fails(["evaluate", str(runs / "direct"), "--checkpoints", "--duration", "1"], 1,
           "'direct' policy has no nominal controller")
+
+
+@pytest.mark.parametrize("scenario", [[], ["--weakness", "soleus=0.6", "--push", "380", "--push-start", "0.6",
+                                          "--push-duration", "0.15"]])
+def test_the_batched_evaluation_writes_the_json_of_one_env_at_a_time(scenario, tmp_path, capsys):
+    """The shipped policy and a = 0 on four starts, 2 s: on a vector env of 3 (envs refilled as episodes end)
+    and with the hidden --no-batch (one env, one episode after the other), the JSON is the same to the last bit;
+    in the pushed, weakened scenario every episode falls, each at its own time."""
+    common = ["evaluate", str(REPO / "policies" / "residual_h0918_rs2_speed1.2"), "--episodes", "4",
+              "--duration", "2", *scenario]
+    batched, single = tmp_path / "batched.json", tmp_path / "single.json"
+    assert main([*common, "--batch", "3", "--json", str(batched)]) == 0
+    assert main([*common, "--no-batch", "--json", str(single)]) == 0
+    text = capsys.readouterr().out
+    assert json.loads(batched.read_text()) == json.loads(single.read_text())
+    report = json.loads(batched.read_text())
+    falls = [row[who]["survived_s"] for row in report["episodes"] for who in ("policy", "nominal") if row[who]["fell"]]
+    assert len(set(falls)) > 4 if scenario else not falls, text
+
+
+def test_checkpoints_batched_and_one_env_at_a_time_agree(runs, tmp_path):
+    batched, single = tmp_path / "batched.json", tmp_path / "single.json"
+    common = ["evaluate", str(runs / "residual"), "--checkpoints", "--episodes", "3", "--duration", "0.5"]
+    assert main([*common, "--batch", "2", "--json", str(batched)]) == 0
+    assert main([*common, "--no-batch", "--json", str(single)]) == 0
+    assert json.loads(batched.read_text()) == json.loads(single.read_text())
+
+
+def test_bad_batch_sizes(runs, fails):
+    residual = str(runs / "residual")
+    fails(["evaluate", residual, "--batch", "0"], 2, "--batch must be a whole number between 1 and 1024, got 0")
+    fails(["evaluate", residual, "--batch", "many"], 2, "invalid int value")

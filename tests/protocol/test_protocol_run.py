@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
@@ -186,3 +187,85 @@ def test_the_html_report_loads_in_a_browser_with_every_image(run, tmp_path):
     subprocess.run([browser, *flags, "--window-size=1200,2000", f"--screenshot={shot}", page], capture_output=True,
                    timeout=120)
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+BATCH_PROTOCOL = """name = "batch"
+duration_s = 2.5
+
+[starts]
+noisy = 2
+
+[[controllers]]
+label = "CMA-ES reflex"
+method = "cmaes"
+speed = 1.2
+params = "topologies/h0918_rs2.speed1.2.params.json"
+
+[[controllers]]
+label = "Falls"
+method = "cmaes"
+speed = 1.2
+params = "topologies/h0918_rs2.hyfydy.params.json"
+
+[[controllers]]
+label = "Residual-Reflex RL"
+method = "residual"
+speed = 1.2
+policy = "policies/residual_h0918_rs2_speed1.2"
+
+[[conditions]]
+name = "nominal"
+
+[[conditions]]
+name = "soleus 80%"
+experiment = "weakness"
+weakness = { soleus = 0.8 }
+duration_s = 1.5
+
+[[conditions]]
+name = "push"
+experiment = "push"
+pushes = [{ force = 120, start = 0.5, duration = 0.1, period = 1.0 }]
+methods = ["residual"]
+"""
+
+
+def test_batched_episodes_write_the_files_of_one_env_per_episode(tmp_path, monkeypatch):
+    """The same plan run one env per episode (batch 1) and side by side (batch 8, envs refilled across
+    controllers of a mode, conditions and starts): every episode's result and trajectory are the same, to the
+    last bit (only its wall time and worker pid differ)."""
+    from reflexdsl.protocol import parse_protocol, plan_episodes, run_plan
+    from reflexdsl.trajectory import Trajectory
+
+    monkeypatch.chdir(REPO)
+    plan = plan_episodes(parse_protocol(BATCH_PROTOCOL))
+    assert len(plan.unique()) == 3 * 2 * 3 + 3
+    outs = {}
+    for batch in (1, 8):
+        outs[batch] = tmp_path / f"batch{batch}"
+        stats = run_plan(plan, outs[batch], workers=1, progress=False, batch=batch)
+        assert stats.ran == len(plan.unique()) and not stats.errors
+    files = sorted(p.name for p in (outs[1] / "episodes").iterdir())
+    assert files == sorted(p.name for p in (outs[8] / "episodes").iterdir()) and len(files) == 2 * 21
+    fell = 0
+    for name in files:
+        one, many = outs[1] / "episodes" / name, outs[8] / "episodes" / name
+        if name.endswith(".json"):
+            a, b = json.loads(one.read_text()), json.loads(many.read_text())
+            for result in (a, b):
+                assert result.pop("wall_s") > 0 and result.pop("pid") > 0
+            assert a == b, name
+            fell += a["fell"]
+        else:
+            a, b = Trajectory.load(one), Trajectory.load(many)
+            assert {**a.meta, "source": None} == {**b.meta, "source": None}  # source: the file it was read from
+            assert np.array_equal(a.time, b.time) and a.columns.keys() == b.columns.keys()
+            assert all(np.array_equal(a.columns[k], b.columns[k]) for k in a.columns), name
+    assert fell >= 2  # the falling controller's nominal episodes end early
+
+
+def test_bad_batch_size(capsys):
+    from reflexdsl.cli import main
+
+    assert main(["protocol", "protocols/quick.toml", "--out", "/nonexistent/x", "--batch", "0"]) == 2
+    assert "--batch must be a whole number in [1, 1024], got 0" in capsys.readouterr().err

@@ -55,8 +55,10 @@ def test_the_shipped_protocols_parse_and_plan(monkeypatch):
     paper = plan_episodes(load_protocol("protocols/paper.toml"))
     assert len(paper.protocol.controllers) == 12 and len(paper.protocol.conditions) == 12
     missing = [r for r in paper.controllers if r.missing]
-    assert len(missing) == 8 and all("not found" in r.missing for r in missing)
-    assert len(paper.unique()) == 4 * 11 + 6 * 2 * 11 + 4 * 2 * 11  # nominal, weakness < 100 %, pushes
+    # the E2E-RL and DEP-RL policies are not shipped; every reflex and residual controller is
+    assert len(missing) == 6 and all("not found" in r.missing for r in missing)
+    assert {r.controller.method for r in missing} == {"e2e", "dep"}
+    assert len(paper.unique()) == 6 * 11 + 6 * 2 * 11 + 4 * 2 * 11  # nominal, weakness < 100 %, pushes
 
 
 def test_a_good_file_plans_each_controller_condition_and_start(monkeypatch):

@@ -1,15 +1,15 @@
-"""`reflexdsl bench kernel|env|train`: run a benchmark of reflexdsl.bench and print its rows as a table, or with
+"""`reflexdsl bench kernel|env|eval|train`: run a benchmark of reflexdsl.bench and print its rows as a table, or with
 `--json` as one JSON document on stdout. Record results in docs/PERFORMANCE.md with the date and the machine."""
 
 from __future__ import annotations
 
-from . import env, kernel, train
+from . import env, eval, kernel, train  # noqa: A004
 
-TARGETS = (kernel, env, train)
+TARGETS = (kernel, env, eval, train)
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser("bench", help="measure kernel, env and training speed",
+    parser = subparsers.add_parser("bench", help="measure kernel, env, evaluation and training speed",
                                    description=__doc__.splitlines()[0])
     targets = parser.add_subparsers(dest="bench_target", metavar="TARGET")
     for target in TARGETS:
