@@ -126,8 +126,17 @@ def make_vector_env(spec: EnvSpec, n_envs: int, vectorization: str) -> gym.vecto
     """K copies; autoreset in the same step, so `info["final_obs"]` holds the true last observation.
 
     "async" steps the envs in worker processes (worth it when a step is expensive, e.g. the walker),
-    "sync" in this process (cheaper for classic-control envs).
+    "sync" in this process (cheaper for classic-control envs), "batch" (the walker only) all K walkers in this
+    process by one BatchWalker call per control step (envs/vector_env.py; env by env the same as "sync").
     """
+    if vectorization == "batch":
+        if spec.mode == "gym":
+            raise ValueError("--vector batch is for the walker (--mode residual/direct/dep), not --env-id")
+        from reflexdsl.envs import make_vector
+
+        return make_vector(spec.walker_mode, n_envs, topology=spec.topology, params=spec.params,
+                           target_speed=spec.speed, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
+                           **spec.env_kwargs)
     env_fns = [functools.partial(make_env, spec) for _ in range(n_envs)]
     mode = gym.vector.AutoresetMode.SAME_STEP
     if vectorization == "async":

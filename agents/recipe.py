@@ -20,7 +20,7 @@ from typing import Any
 from .config import MODES, RETIRED_MPO_OPTIONS, SCHEDULES, DEPConfig, MPOConfig
 from .environments import EnvSpec
 
-VECTORIZATIONS = ("sync", "async")
+VECTORIZATIONS = ("sync", "async", "batch")
 SECTIONS = ("env", "hyperparameters", "options", "versions")
 
 

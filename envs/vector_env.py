@@ -23,8 +23,10 @@ Autoreset (metadata["autoreset_mode"]): NEXT_STEP (Gymnasium's default) resets a
 (its rows then are the reset's: observation, reward 0, neither flag, the reset's info), continuing its
 `np_random`; DISABLED leaves an ended env alone: it is not stepped until `reset(options={"reset_mask": m})`
 starts it again, and meanwhile its rows read its last observation, reward 0, neither flag and no info (masks
-False), so an evaluation can let the envs that ended wait for the others, or refill them. SAME_STEP is not
-supported.
+False), so an evaluation can let the envs that ended wait for the others, or refill them. SAME_STEP (what the
+trainer uses, as with SyncVectorEnv) resets an ended env in the step it ended: its observation row is the new
+episode's first, `infos["final_obs"]` (an object array, mask `_final_obs`) holds its last observation, and the
+step's other info rows stay the ended episode's (the reset's info is not merged in).
 """
 
 from __future__ import annotations
@@ -71,7 +73,7 @@ ENV_SETTINGS = ("params", "target_speed", "duration_s", "reward", "position_nois
 SHARED_SETTINGS = ("topology", "control_dt", "frame_skip", "residual", "record")
 _DEFAULTS = {name: p.default for name, p in inspect.signature(H0918WalkEnv.__init__).parameters.items()
              if name in ENV_SETTINGS}
-AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED)
+AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED, AutoresetMode.SAME_STEP)
 STEP_INFO_FLOATS = (*(f"reward/{t}" for t in TERMS), "time", "speed", "com_height", "distance")
 RESET_INFO_FLOATS = ("time", "speed", "com_height", "distance")
 
@@ -325,7 +327,15 @@ class H0918VectorEnv(VectorEnv):
             if again:  # they ended at the last step: this step is their reset
                 self._reset_envs(again, [None] * n, infos)
             self._autoreset = ended
-        return self._obs.copy(), rewards, terminated, truncated, infos.done()
+        out = infos.done()
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
+            final = np.empty(n, dtype=object)
+            index = np.flatnonzero(ended).tolist()
+            for e in index:
+                final[e] = self._obs[e].copy()
+            self._reset_envs(index, [None] * n, _Infos(n))
+            out["final_obs"], out["_final_obs"] = final, ended.copy()
+        return self._obs.copy(), rewards, terminated, truncated, out
 
     def _com(self) -> tuple[np.ndarray, np.ndarray]:
         """Every env's COM position and velocity (x, y) from its last readings, as H0918.com reads them."""

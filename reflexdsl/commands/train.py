@@ -67,8 +67,9 @@ def register(subparsers) -> None:
                         help="total env steps (transitions over all envs), e.g. 2e6 (required unless --config "
                              "gives options.steps)")
     parser.add_argument("--envs", type=_positive, metavar="K", help="parallel envs, one batched policy (default 8 for the walker, 1 for --env-id)")
-    parser.add_argument("--vector", choices=("auto", "sync", "async"),
-                        help="how the K envs step: in this process (sync) or in worker processes (async); "
+    parser.add_argument("--vector", choices=("auto", "sync", "async", "batch"),
+                        help="how the K envs step: in this process (sync), in worker processes (async), or the "
+                             "walker's K envs in this process in one batched call per control step (batch); "
                              "auto = async for the walker with K >= 2 unless --schedule overlap (default auto)")
     parser.add_argument("--schedule", choices=SCHEDULES,
                         help="MPO updates in rounds of batch_iterations every steps_between_batches steps (the "
@@ -196,6 +197,9 @@ def _fresh(args, out: Path):
     n_envs = args.envs or (8 if walker else 1)
     schedule = args.schedule or ("overlap" if walker else "rounds")
     vectorization = _vectorization(args.vector or "auto", walker, n_envs, schedule)
+    if vectorization == "batch" and not walker:
+        raise UserError("--vector batch is for the walker (--mode residual/direct/dep), not --env-id",
+                        hint="use --vector sync or async for a Gymnasium env")
     options = RunOptions(
         steps=args.steps, n_envs=n_envs, seed=0 if args.seed is None else args.seed,
         vectorization=vectorization, schedule=schedule,

@@ -68,3 +68,29 @@ def test_walk_runs_a_trained_policy(tmp_path, capsys):
     capsys.readouterr()
     assert main(["walk", TOPOLOGY, "--params", PARAMS, "--duration", "0.5", "--policy", str(out)]) == 0
     assert "residual" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("mode", ["residual", "direct"])
+def test_batch_vectorization_trains_exactly_as_sync(tmp_path, mode):
+    """`--vector batch` (one BatchWalker for the K envs) is an engine change only: with the same seed the run's
+    replay and weights equal the sync run's bit for bit (the walker falls every ~2 s here, so the envs end and
+    restart at different steps)."""
+    payloads = {}
+    for vector in ("sync", "batch"):
+        out = tmp_path / vector
+        assert main(["train", "--mode", mode, *QUICK, "--steps", "400", "--envs", "3", "--vector", vector,
+                     "--schedule", "rounds", "--eval-every", "0", "--save-replay", "--out", str(out)]) == 0
+        payloads[vector] = load_checkpoint(list_checkpoints(out)[-1][1])
+    sync, batch = payloads["sync"], payloads["batch"]
+    for key in ("obs", "actions", "rewards", "next_obs", "discounts"):
+        assert np.array_equal(sync["replay"][key], batch["replay"][key]), key
+    for name, value in sync["agent"]["actor"].items():
+        assert np.array_equal(value.numpy(), batch["agent"]["actor"][name].numpy()), name
+
+
+def test_batch_vectorization_is_refused_for_a_gym_env(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--env-id", "Pendulum-v1", "--steps", "10", "--vector", "batch", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--vector batch is for the walker" in err and "Traceback" not in err
+    assert not out.exists()

@@ -65,7 +65,7 @@ def test_without_randomize_the_reset_info_has_no_scenario_and_the_rng_stream_is_
     assert "scenario" not in info
     a = rollout(plain, seed=4)[0]
     b = rollout(make_env("residual", position_noise=0.01, velocity_noise=0.05), seed=4)[0]
-    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
 
 
 def test_a_weakened_episode_walks_as_the_fixed_weakness_does(make_env, rollout):
@@ -73,7 +73,7 @@ def test_a_weakened_episode_walks_as_the_fixed_weakness_does(make_env, rollout):
     fixed = make_env("residual", weakness={"soleus_r": 0.8, "soleus_l": 0.8})
     a = rollout(randomized, seed=0)[0]
     b = rollout(fixed, seed=0)[0]
-    assert len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
 
 
 @pytest.mark.parametrize("bad, message", [
