@@ -30,7 +30,7 @@ BREAKDOWN_REPLAY = 10_000  # random transitions the breakdown's minibatches are 
 @dataclass
 class TrainRow:
     envs: int
-    vector: str  # "sync" or "async"
+    vector: str  # "sync", "async" or "batch"
     schedule: str
     threads: int
     steps_per_s: float

@@ -50,7 +50,7 @@ def test_bench_train_breakdown_times_every_phase_beside_the_reference(capsys):
 
 @pytest.mark.parametrize("argv, message", [
     (["--envs", "one"], "comma-separated whole numbers"),
-    (["--vector", "threads"], "--vector takes sync and/or async"),
+    (["--vector", "threads"], "--vector takes some of sync, async, batch"),
     (["--steps", "100"], "--steps must be at least 2000"),
     (["--breakdown", "--breakdown-rounds", "0"], "--breakdown-updates and --breakdown-rounds must be positive"),
 ])

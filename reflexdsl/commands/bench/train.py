@@ -42,7 +42,7 @@ def register(subparsers) -> None:
     parser.add_argument("--speed", type=float, default=1.2, metavar="V")
     parser.add_argument("--steps", type=int, default=6000, metavar="N", help="env steps per configuration")
     parser.add_argument("--envs", default="1,2,4", metavar="K,...", help="numbers of envs to compare")
-    parser.add_argument("--vector", default="sync,async", metavar="KIND,...", help="sync and/or async")
+    parser.add_argument("--vector", default="sync,async", metavar="KIND,...", help="some of sync, async, batch (batch: the walker only)")
     parser.add_argument("--threads", default="1", metavar="N,...", help="torch thread counts to compare")
     parser.add_argument("--schedule", default="rounds,overlap", metavar="KIND,...",
                         help="update schedules to compare (agents/config.py's SCHEDULES)")
@@ -73,9 +73,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--envs and --threads take comma-separated whole numbers, e.g. 1,2,4") from None
     kinds = args.vector.split(",")
     schedules = args.schedule.split(",")
-    if (any(kind not in ("sync", "async") for kind in kinds) or any(s not in SCHEDULES for s in schedules)
+    if (any(kind not in ("sync", "async", "batch") for kind in kinds) or any(s not in SCHEDULES for s in schedules)
             or min(env_counts + thread_counts) < 1):
-        raise UserError(f"--vector takes sync and/or async, --schedule some of {', '.join(SCHEDULES)}; "
+        raise UserError(f"--vector takes some of sync, async, batch, --schedule some of {', '.join(SCHEDULES)}; "
                         "--envs and --threads must be positive")
     if min(args.breakdown_updates, args.breakdown_rounds) < 1:
         raise UserError("--breakdown-updates and --breakdown-rounds must be positive")
