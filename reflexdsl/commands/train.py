@@ -70,7 +70,8 @@ def register(subparsers) -> None:
     parser.add_argument("--vector", choices=("auto", "sync", "async", "batch"),
                         help="how the K envs step: in this process (sync), in worker processes (async), or the "
                              "walker's K envs in this process in one batched call per control step (batch); "
-                             "auto = async for the walker with K >= 2 unless --schedule overlap (default auto)")
+                             "auto = batch for the walker with --schedule overlap, async for the walker with K >= 2 and "
+                             "--schedule rounds, else sync (default auto)")
     parser.add_argument("--schedule", choices=SCHEDULES,
                         help="MPO updates in rounds of batch_iterations every steps_between_batches steps (the "
                              "reference; default for --env-id), or each "
@@ -397,10 +398,13 @@ def _apply_overrides(hparams, overrides: list[str]) -> None:
 
 def _vectorization(choice: str, walker: bool, n_envs: int, schedule: str) -> str:
     """auto: worker processes for the walker when the loop would otherwise wait for updates ("rounds");
-    with "overlap" the envs step here while the updates run in a thread, which measured faster."""
+    with "overlap" the walker's envs step here, batched, while the updates run in a thread, which measured
+    faster (batch and sync give the same run; docs/PERFORMANCE.md)."""
     if choice != "auto":
         return choice
-    return "async" if walker and n_envs >= 2 and schedule != "overlap" else "sync"
+    if walker and schedule == "overlap":
+        return "batch"
+    return "async" if walker and n_envs >= 2 else "sync"
 
 
 def _default(value, fallback):
