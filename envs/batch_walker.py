@@ -34,6 +34,8 @@ from collections.abc import Mapping, Sequence
 import mujoco
 import numpy as np
 
+from reflexdsl.lang.backend.kernel import select_envs
+
 from .gait_phase import GaitPhases, GaitThresholds
 from .model import H0918
 from .walker import (
@@ -191,22 +193,7 @@ class BatchWalker:
     # ------------------------------------------------------------------ reset
     def env_index(self, envs=None) -> np.ndarray:
         """The env indices that `envs` selects: None (all), an index, an index array or a bool mask (n_envs,)."""
-        if envs is None:
-            return np.arange(self.n_envs)
-        a = np.asarray(envs)
-        if a.dtype == bool:
-            if a.shape != (self.n_envs,):
-                raise ValueError(f"an env mask must have shape ({self.n_envs},), not {a.shape}")
-            return np.flatnonzero(a)
-        if a.ndim > 1 or not np.issubdtype(a.dtype, np.integer):
-            raise ValueError(f"envs must be an env index, an index array or a bool mask of shape "
-                             f"({self.n_envs},), not {envs!r}")
-        index = a.reshape(-1).astype(np.intp)
-        if len(index) and (index.min() < 0 or index.max() >= self.n_envs):
-            raise ValueError(f"env index out of range 0..{self.n_envs - 1}: {index.tolist()}")
-        if len(np.unique(index)) != len(index):
-            raise ValueError(f"env indices repeat: {index.tolist()}")
-        return index
+        return np.arange(self.n_envs) if envs is None else select_envs(envs, self.n_envs)
 
     def reset(self, envs=None, inits: InitialState | Sequence[InitialState | None] | None = None,
               target_speed: float | Sequence[float] = 1.2,

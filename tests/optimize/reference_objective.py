@@ -12,6 +12,7 @@ from reflexdsl.optimize.objective import (
     EpisodeSettings,
     SearchSpace,
     SlotPerturbation,
+    _score,
     initial_states,
     perturbed_episodes,
 )
@@ -137,12 +138,4 @@ class Evaluator:
         n_slots = len(self.kernel.residual_names)
         for init, perturbation in perturbed_episodes(self.settings, offsets, height, n_slots, generation):
             episodes.append(run_episode(self.walker, init, self.settings, perturbation))
-        cost = float(np.mean([e["cost"] for e in episodes]))
-        terms = {k: float(np.mean([e["terms"][k] for e in episodes])) for k in episodes[0]["terms"]}
-        return {"cost": cost, "terms": terms, "survived": sum(e["survived"] for e in episodes),
-                "survived_plain": sum(e["survived"] for e in episodes[:n_plain]),
-                "survived_perturbed": sum(e["survived"] for e in episodes[n_plain:]),
-                "episodes": len(episodes), "n_plain": n_plain,
-                "speed": float(np.mean([e["speed"] for e in episodes])),
-                "sim_time": float(sum(e["time"] for e in episodes)),
-                "min_time": float(min(e["time"] for e in episodes))}
+        return _score(episodes, n_plain)  # the aggregation did not change; only the episodes are the oracle's
