@@ -485,13 +485,14 @@ def _num_envs(num_envs, per_env) -> int:
 
 
 def _autoreset_mode(mode) -> AutoresetMode:
+    given = mode
     try:
         mode = mode if isinstance(mode, AutoresetMode) else AutoresetMode(mode)
     except ValueError:
         mode = None
     if mode not in AUTORESET_MODES:
-        raise ValueError(f"autoreset_mode must be one of {', '.join(m.value for m in AUTORESET_MODES)} "
-                         f"(SameStep is not supported)")
+        raise ValueError(f"autoreset_mode must be one of {', '.join(m.value for m in AUTORESET_MODES)}, "
+                         f"got {given!r}")
     return mode
 
 

@@ -140,6 +140,35 @@ def test_next_step_autoreset_continues_each_envs_generator(make_env, topology_pa
     assert resets >= 3
 
 
+def test_same_step_autoreset_matches_gymnasiums_sync_vector_env(make_env, topology_path, params_path):
+    """SAME_STEP (the trainer's mode): an ended env's row is already the next episode's first observation, and
+    info["final_obs"] its last, as SyncVectorEnv(autoreset_mode=SAME_STEP) gives them for the single envs."""
+    import gymnasium as gym
+
+    per_env = [{"position_noise": 0.02, "velocity_noise": 0.1}, {"pushes": [Push(400.0, 0.2, 0.2)]}]
+    venv = make_vector("residual", 2, topology=topology_path, params=params_path, duration_s=0.5, per_env=per_env,
+                       autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    sync = gym.vector.SyncVectorEnv([lambda kw=kw: make_env("residual", duration_s=0.5, **kw) for kw in per_env],
+                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    a_obs, _ = venv.reset(seed=11)
+    b_obs, _ = sync.reset(seed=11)
+    assert np.array_equal(a_obs, b_obs)
+    rng = np.random.default_rng(5)
+    ends = 0
+    for _ in range(60):
+        a = rng.uniform(-1, 1, (2, 4))
+        a_step, b_step = venv.step(a), sync.step(a)
+        for x, y in zip(a_step[:4], b_step[:4], strict=True):
+            assert np.array_equal(x, y)
+        a_info, b_info = a_step[4], b_step[4]
+        ended = a_step[2] | a_step[3]
+        assert np.array_equal(a_info.get("_final_obs", np.zeros(2, bool)), b_info.get("_final_obs", np.zeros(2, bool)))
+        for e in np.flatnonzero(ended):
+            assert np.array_equal(a_info["final_obs"][e], b_info["final_obs"][e])
+            ends += 1
+    assert ends >= 3
+
+
 def test_refilling_an_env_with_another_episode(make_env, topology_path, params_path, walking_params):
     """DISABLED: reset one env (reset_mask) with a new seed and, through `configure`, other settings; it then
     runs as a fresh single env with those settings, while the other env goes on undisturbed."""
@@ -246,7 +275,7 @@ def test_bad_inputs_are_value_errors(topology_path, params_path):
     refuses(r"per_env\[1\]: params must be the path of a parameter file, got 3", per_env=[{}, {"params": 3}])
     refuses("frame_skip must be a whole number in", frame_skip=0)
     refuses("unknown muscle 'bicep'", weakness={"bicep": 0.5})
-    refuses("SameStep is not supported", autoreset_mode="SameStep")
+    refuses("autoreset_mode must be one of NextStep, Disabled, SameStep, got 'Sometimes'", autoreset_mode="Sometimes")
     refuses("autoreset_mode must be one of", autoreset_mode="sometimes")
     venv = make_vector("residual", 2, topology=topology_path, params=params_path, autoreset_mode=DISABLED)
     venv.reset(seed=0)
