@@ -356,8 +356,7 @@ class H0918WalkEnv(gym.Env):
         scenario = None
         if drawn is not None:
             strength, pushes, scenario = drawn
-            self.walker.strength = strength
-            self.walker.h.set_strength(strength)
+            self.walker.set_strength(strength)
             self.walker.pushes = self._base_pushes + pushes
         self.walker.reset(init, self.target_speed, self.np_random)
         self._steps = 0

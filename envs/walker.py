@@ -187,8 +187,7 @@ class Walker:
         check_kernel(kernel, control_dt)
         self.control_dt = control_dt
         self.substeps = substeps_of(self.model, control_dt)
-        self.strength = strength_of(weakness)
-        self.h.set_strength(self.strength)
+        self.set_strength(strength_of(weakness))
         self.pushes = list(pushes)
         self.torso = self.h.body["torso"]
         self._com_z = self.h._com_adr + 2
@@ -215,6 +214,11 @@ class Walker:
         self.error: str | None = None
         self.recorder: Recorder | None = None
         self._warning_counts = np.zeros(len(_BAD_WARNINGS), dtype=np.int64)
+
+    def set_strength(self, strength: np.ndarray) -> None:
+        """Scale each muscle's Fmax (18 values, 1 = nominal) from now on, the sensors' constants with it."""
+        self.strength = np.array(strength, dtype=float)
+        self.h.set_strength(self.strength)
 
     # ------------------------------------------------------------------ reset
     def reset(self, init: InitialState | None = None, target_speed: float = 1.2,

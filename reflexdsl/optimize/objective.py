@@ -196,10 +196,14 @@ def candidate_jobs(space: SearchSpace, settings: EpisodeSettings, x: np.ndarray,
     """A candidate's episodes: the plain starts, then the perturbed ones; and how many are plain."""
     params, offsets, height = space.split(x)
     jobs = [EpisodeJob(params, init, settings.duration_s) for init in initial_states(settings, offsets, height)]
-    perturbed_s = settings.perturbed_duration_s if settings.perturbed_duration_s is not None else settings.duration_s
-    jobs += [EpisodeJob(params, init, perturbed_s, perturbation)
+    n_plain = len(jobs)
+    jobs += [EpisodeJob(params, init, _perturbed_duration(settings), perturbation)
              for init, perturbation in perturbed_episodes(settings, offsets, height, n_slots, generation)]
-    return jobs, len(initial_states(settings, offsets, height))
+    return jobs, n_plain
+
+
+def _perturbed_duration(settings: EpisodeSettings) -> float:
+    return settings.perturbed_duration_s if settings.perturbed_duration_s is not None else settings.duration_s
 
 
 def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, keep_inputs: bool = False) -> list[dict]:
@@ -226,8 +230,13 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
     max_steps = int(n_steps.max())
     actions = [job.perturbation.actions(n, n_slots, dt, settings.slot_ou_tau_s) if job.perturbation else None
                for job, n in zip(jobs, n_steps, strict=True)]
-    perturbed = [e for e, a in enumerate(actions) if a is not None]
-    residual = np.zeros((walkers.n_envs, n_slots)) if perturbed else None
+    # every env's residual action at every step, zero where unperturbed: one row block per step, no loop over envs
+    residual_steps = None
+    if any(a is not None for a in actions):
+        residual_steps = np.zeros((max_steps, walkers.n_envs, n_slots))
+        for e, a in enumerate(actions):
+            if a is not None:
+                residual_steps[:len(a), e] = a
     record = keep_inputs or (w.slot_activity > 0 and n_slots > 0)
     if record:
         sensors = {key: np.zeros((max_steps, n_jobs, value[0].size)) for key, value in walkers.sensors.items()}
@@ -253,10 +262,7 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
         if record:
             for key, value in walkers.sensors.items():
                 sensors[key][step] = value[:n_jobs].reshape(n_jobs, -1)
-        for e in perturbed:
-            if step < n_steps[e]:
-                residual[e] = actions[e][step]
-        now = walkers.step(residual)[:n_jobs]
+        now = walkers.step(None if residual_steps is None else residual_steps[step])[:n_jobs]
         if record:
             phases[step] = walkers.phase[:n_jobs]
         steps += stepping
@@ -333,8 +339,7 @@ def run_episode(walkers, init, settings: EpisodeSettings, perturbation: SlotPert
     kernel = walkers.kernel
     if params is None:
         params = kernel.params[0] if kernel.per_env_params else kernel.params
-    duration_s = settings.perturbed_duration_s if perturbation is not None and settings.perturbed_duration_s \
-        is not None else settings.duration_s
+    duration_s = _perturbed_duration(settings) if perturbation is not None else settings.duration_s
     return run_episodes(walkers, [EpisodeJob(np.array(params), init, duration_s, perturbation)], settings,
                         keep_inputs)[0]
 

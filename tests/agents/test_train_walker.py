@@ -4,6 +4,7 @@ through the CLI, and the trained policy driving `reflexdsl walk --policy`."""
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -81,6 +82,7 @@ def test_batch_vectorization_trains_exactly_as_sync(tmp_path, mode):
         assert main(["train", "--mode", mode, *QUICK, "--steps", "400", "--envs", "3", "--vector", vector,
                      "--schedule", "rounds", "--eval-every", "0", "--save-replay", "--out", str(out)]) == 0
         payloads[vector] = load_checkpoint(list_checkpoints(out)[-1][1])
+        assert json.loads((out / "config.json").read_text())["options"]["vectorization"] == vector
     sync, batch = payloads["sync"], payloads["batch"]
     for key in ("obs", "actions", "rewards", "next_obs", "discounts"):
         assert np.array_equal(sync["replay"][key], batch["replay"][key]), key
