@@ -58,8 +58,9 @@ def register(subparsers) -> None:
     r.add_argument("--noise", type=float, nargs=2, metavar=("POS", "VEL"), default=(0.01, 0.05),
                    help="start noise: position (rad) and velocity (rad/s) std (default 0.01 0.05, as in training)")
     r.add_argument("--probes", default="zero,offset,ou,live",
-                   help="which probes: zero (a = 0), offset (±--offset per slot), ou, live (±0.5 per slot); "
-                        "comma-separated (default all)")
+                   help="which probes: zero (a = 0), offset (±--offset per slot), ou (OU on all slots), "
+                        "ou-each (the same OU draw on one slot at a time), ou-but (on all slots but one), "
+                        "live (±0.5 per slot); comma-separated (default zero,offset,ou,live)")
     p.set_defaults(func=run)
 
 
@@ -81,9 +82,11 @@ def _check_args(args) -> None:
             raise UserError(f"{flag} must be in (0, 1] (a residual action)")
     if not all(math.isfinite(v) and 0 <= v <= 1 for v in args.noise):
         raise UserError("--noise values must be in [0, 1] (rad, rad/s)")
-    unknown = set(args.probes.split(",")) - {"zero", "offset", "ou", "live"}
+    from reflexdsl.optimize.readiness import PROBE_KINDS
+
+    unknown = set(args.probes.split(",")) - set(PROBE_KINDS)
     if unknown:
-        raise UserError(f"--probes: unknown kind(s) {', '.join(sorted(unknown))}", hint="zero, offset, ou, live")
+        raise UserError(f"--probes: unknown kind(s) {', '.join(sorted(unknown))}", hint=", ".join(PROBE_KINDS))
     if args.readiness and args.sensitivity:
         raise UserError("choose one of --sensitivity and --readiness")
     if args.readiness and args.inputs:

@@ -4,6 +4,8 @@ The env in residual mode (p = p0·(1 + λa)) walks full episodes from training-l
 action is not the policy's but a probe:
 - a constant offset ±A on one slot at a time (a policy that leans on one slot);
 - an Ornstein–Uhlenbeck a(t) on every slot (a policy that explores), stationary std S, time constant τ;
+- to find which slot an OU failure comes from: the same OU draw on one slot alone (`ou-each`), or on every slot
+  but one (`ou-but`); the draw is the all-slot one with the other slots masked, so the rows compare directly;
 - a = ±B on one slot at a time, to see that every slot changes something (return, speed).
 Every probe uses the same starts (seeds first_seed, first_seed + 1, …), so the numbers compare directly
 with a = 0 on those starts.
@@ -39,7 +41,7 @@ class ReadinessSettings:
 @dataclass
 class Probe:
     label: str  # "a = 0", "a2 = +0.2", "OU 0.2", ...
-    kind: str  # zero | offset | ou | live
+    kind: str  # zero | offset | ou | ou-each | ou-but | live
     slot: int = -1
     value: float = 0.0
 
@@ -73,14 +75,19 @@ class _Runner:
 
         probe, seed = job
         s, k = self.settings, self.k
-        if probe.kind == "ou":
+        if probe.kind in OU_KINDS:
             rng = np.random.default_rng([seed, 7])
             decay = math.exp(-self.step_s / s.ou_tau_s)
             kick = probe.value * math.sqrt(1.0 - decay * decay)
             state = {"a": rng.normal(0.0, probe.value, k)}
+            mask = np.ones(k)
+            if probe.kind == "ou-each":
+                mask = np.eye(k)[probe.slot]
+            elif probe.kind == "ou-but":
+                mask[probe.slot] = 0.0
 
             def act(_obs):
-                a = np.clip(state["a"], -1.0, 1.0)
+                a = np.clip(state["a"], -1.0, 1.0) * mask
                 state["a"] = decay * state["a"] + kick * rng.normal(0.0, 1.0, k)
                 return a
         else:
@@ -97,6 +104,10 @@ class _Runner:
 
 
 
+OU_KINDS = ("ou", "ou-each", "ou-but")
+PROBE_KINDS = ("zero", "offset", "ou", "ou-each", "ou-but", "live")
+
+
 def probes(settings: ReadinessSettings, slot_names: list[str]) -> list[Probe]:
     out = [Probe("a = 0", "zero")]  # always first: the other probes are compared with it
     if "offset" in settings.kinds:
@@ -106,6 +117,11 @@ def probes(settings: ReadinessSettings, slot_names: list[str]) -> list[Probe]:
     if "ou" in settings.kinds:
         out.append(Probe(f"OU std {settings.ou_std:g}, τ {settings.ou_tau_s:g} s, all slots", "ou", -1,
                          settings.ou_std))
+    for kind, where in (("ou-each", "{} alone"), ("ou-but", "all slots but {}")):
+        if kind in settings.kinds:
+            for i, name in enumerate(slot_names):
+                out.append(Probe(f"OU std {settings.ou_std:g}, τ {settings.ou_tau_s:g} s, {where.format(name)}", kind, i,
+                                 settings.ou_std))
     if "live" in settings.kinds:
         for i, name in enumerate(slot_names):
             for sign in (1.0, -1.0):

@@ -75,6 +75,7 @@ def test_a_topology_without_slots_says_so(capsys):
     (["--speed", "nan"], "a walking speed in (0, 3)", 2),
     (["--duration", "1e9"], "--duration must be between", 2),
     (["--save-inputs", "no/such/dir/x.npz"], "the folder does not exist", 2),
+    (["--readiness", "--probes", "ou,ou-some"], "unknown kind(s) ou-some", 2),
 ])
 def test_bad_inputs(argv, message, code, capsys):
     assert main(["inspect", RS2, "--params", RS2_12, *argv]) == code
@@ -125,3 +126,37 @@ def test_readiness_end_to_end(tmp_path, capsys):
 def test_readiness_needs_slots(capsys):
     assert main(["inspect", GH2010, "--params", GH_12, "--readiness"]) == 2
     assert "has no residual slots to probe" in capsys.readouterr().err
+
+
+def test_ou_attribution_probes_mask_the_all_slot_draw(monkeypatch):
+    """`ou-each` and `ou-but` drive the all-slot OU draw of the same start with the other slots masked."""
+    from reflexdsl.agents import evaluation
+    from reflexdsl.optimize import readiness as ready
+
+    settings = ready.ReadinessSettings(RS2, RS2_12, 1.2, starts=1, duration_s=2.0,
+                                       kinds=("zero", "ou", "ou-each", "ou-but"))
+    labels = [p.label for p in ready.probes(settings, ["a1", "a2", "a3", "a4"])]
+    assert labels[0] == "a = 0" and len(labels) == 1 + 1 + 4 + 4
+    assert "OU std 0.2, τ 0.5 s, a2 alone" in labels and "OU std 0.2, τ 0.5 s, all slots but a2" in labels
+
+    def record(_env, act, seed):
+        return {"actions": np.array([act(None) for _ in range(50)]), "fell": False, "return": 0.0,
+                "speed": 1.0, "length": 50}
+
+    runner = ready._Runner(settings)
+    captured = {}
+    monkeypatch.setattr(evaluation, "run_episode",
+                        lambda env, act, seed: captured.setdefault("a", record(env, act, seed)))
+
+    def actions(kind, slot):
+        captured.clear()
+        runner((ready.Probe("", kind, slot, 0.2), 300))
+        return captured["a"]["actions"]
+
+    full = actions("ou", -1)
+    assert np.abs(full).max() > 0.05 and np.all(np.abs(full) <= 1)
+    for slot in range(4):
+        alone, rest = actions("ou-each", slot), actions("ou-but", slot)
+        np.testing.assert_array_equal(alone[:, slot], full[:, slot])
+        assert not np.delete(alone, slot, axis=1).any() and not rest[:, slot].any()
+        np.testing.assert_array_equal(alone + rest, full)
