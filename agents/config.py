@@ -38,6 +38,10 @@ class MPOConfig:
     max_std: float = 1.0
     init_mean_scale: float = 1.0  # scale of the actor's mean head at init (residual mode: 0, start exactly at a = 0)
     init_std: float | None = None  # initial action std (None: whatever softplus of the random head gives)
+    # per-action factors on init_std, one per action (() = 1 for every action): less exploration where the
+    # walker cannot take it. With epsilon_std tiny the std stays near its start, so this sets exploration per
+    # slot for the whole run (the residual walker's a2 = st.iliopsoas.L0: docs/TRAINING.md)
+    init_std_scales: tuple[float, ...] = ()
     # observation normalizer: running mean/std, std floored; applied to actor AND critic inputs
     # (the reference normalizes only the critic, by accident of a positional argument; see docs/TRAINING.md)
     normalize_actor: bool = True
@@ -78,6 +82,18 @@ class MPOConfig:
 
     def __post_init__(self) -> None:
         self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
+        if isinstance(self.init_std_scales, list):  # from a saved config.json
+            self.init_std_scales = tuple(self.init_std_scales)
+
+    def initial_stds(self, act_dim: int) -> list[float] | None:
+        """The initial std of each action, or None (the random head's); ValueError when the scales do not
+        fit the action count."""
+        if self.init_std is None:
+            return None
+        scales = self.init_std_scales or (1.0,) * act_dim
+        if len(scales) != act_dim:
+            raise ValueError(f"mpo.init_std_scales has {len(scales)} values for {act_dim} actions")
+        return [self.init_std * float(k) for k in scales]
 
 
 @dataclass
@@ -153,6 +169,13 @@ class HyperParameters:
         if mpo.init_std is not None and not mpo.min_std <= mpo.init_std <= mpo.max_std:
             raise ValueError(f"mpo.init_std must lie in [mpo.min_std, mpo.max_std] = [{mpo.min_std:g}, "
                              f"{mpo.max_std:g}], got {mpo.init_std}")
+        if mpo.init_std_scales:
+            if mpo.init_std is None:
+                raise ValueError("mpo.init_std_scales scales mpo.init_std: set mpo.init_std too")
+            stds = [mpo.init_std * k for k in mpo.init_std_scales]
+            if not all(mpo.min_std <= v <= mpo.max_std for v in stds):
+                raise ValueError(f"mpo.init_std x mpo.init_std_scales must lie in [mpo.min_std, mpo.max_std] = "
+                                 f"[{mpo.min_std:g}, {mpo.max_std:g}], got {', '.join(f'{v:g}' for v in stds)}")
         rows = mpo.batch_size * max(mpo.action_samples, mpo.critic_target_samples)
         if rows > MAX_SAMPLE_ROWS:
             raise ValueError(f"mpo.batch_size x mpo.action_samples (or critic_target_samples) = {rows} network "
@@ -163,7 +186,10 @@ class HyperParameters:
             raise ValueError("dep.buffer_size must hold tau + time_dist + 1 sensor values")
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        data = dataclasses.asdict(self)
+        if not self.mpo.init_std_scales:  # off: a recorded config reads as it did before the option existed
+            data["mpo"].pop("init_std_scales")
+        return data
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> HyperParameters:
@@ -213,7 +239,15 @@ def _convert(text: str, current: Any, name: str, hint: Any = None) -> Any:
                 raise ValueError(f"{name}={shown!r}: expected a finite number")
             return value
         if kind is tuple:
-            return tuple(_whole(part) for part in text.split(","))
+            if not text.strip("()[] "):
+                return ()
+            parts = text.strip("()[] ").split(",")
+            if _element_type(hint) is float:
+                values = tuple(float(part) for part in parts)
+                if not all(math.isfinite(v) for v in values):
+                    raise ValueError(f"{name}={shown!r}: expected finite numbers")
+                return values
+            return tuple(_whole(part) for part in parts)
     except (ValueError, OverflowError) as exc:
         if str(exc).startswith(name):
             raise
@@ -275,13 +309,17 @@ def _check_type(name: str, value: Any, hint: Any) -> None:
         ok = isinstance(value, int) and not isinstance(value, bool)
     elif kind is float:
         ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    elif kind is tuple and _element_type(hint) is float:
+        ok = isinstance(value, tuple) and all(isinstance(v, int | float) and not isinstance(v, bool)
+                                              and math.isfinite(v) and v > 0 for v in value)
     elif kind is tuple:
         ok = isinstance(value, tuple) and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
     else:
         ok = True
     if not ok:
         expected = {bool: "true or false", int: "a whole number", float: "a finite number",
-                    tuple: "a list of whole numbers"}.get(kind, "a value")
+                    tuple: "a list of positive numbers" if _element_type(hint) is float
+                    else "a list of whole numbers"}.get(kind, "a value")
         raise ValueError(f"{name} must be {expected}, got {value!r}")
 
 
@@ -303,6 +341,14 @@ def _hints(cls) -> dict[str, Any]:
 
 def _optional(hint: Any) -> bool:
     return typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in typing.get_args(hint)
+
+
+def _element_type(hint: Any) -> Any:
+    """The element type of a tuple annotation (tuple[float, ...] -> float)."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        (hint,) = [a for a in typing.get_args(hint) if a is not type(None)]
+    args = typing.get_args(hint)
+    return args[0] if args else None
 
 
 def _base_type(hint: Any) -> Any:

@@ -125,7 +125,7 @@ class MPO:
         with torch.random.fork_rng(devices=[]):  # deterministic init without touching global RNG state
             torch.manual_seed(seed)
             self.actor = GaussianActor(obs_dim, act_dim, config.hidden_sizes, config.min_std, config.max_std,
-                                       config.init_mean_scale, config.init_std)
+                                       config.init_mean_scale, config.initial_stds(act_dim))
             self.critic = QCritic(obs_dim, act_dim, config.hidden_sizes)
         self.target_actor = copy.deepcopy(self.actor).requires_grad_(False)
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)

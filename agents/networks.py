@@ -22,7 +22,7 @@ def mlp(sizes: list[int]) -> nn.Sequential:
 
 class GaussianActor(nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: tuple[int, ...], min_std: float, max_std: float,
-                 init_mean_scale: float = 1.0, init_std: float | None = None):
+                 init_mean_scale: float = 1.0, init_std: float | list[float] | None = None):
         super().__init__()
         self.torso = mlp([obs_dim, *hidden_sizes])
         self.mean_head = nn.Linear(hidden_sizes[-1], act_dim)
@@ -33,9 +33,10 @@ class GaussianActor(nn.Module):
             # a residual policy should start at the nominal controller (mean ≈ 0): shrink the mean head
             self.mean_head.weight.mul_(init_mean_scale)
             self.mean_head.bias.mul_(init_mean_scale)
-            if init_std is not None:  # softplus(bias) = init_std, with small weights around it
+            if init_std is not None:  # softplus(bias) = init_std (one, or one per action), small weights around it
+                stds = torch.as_tensor(init_std, dtype=self.std_head.bias.dtype).expand(act_dim)
                 self.std_head.weight.mul_(0.01)
-                self.std_head.bias.fill_(float(torch.log(torch.expm1(torch.tensor(init_std)))))
+                self.std_head.bias.copy_(torch.log(torch.expm1(stds)))
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and std of the action distribution, each of shape (batch, act_dim)."""

@@ -136,7 +136,7 @@ def load_policy(path: str | Path) -> Policy:
     try:
         config = hparams.mpo
         actor = GaussianActor(obs_dim, act_dim, config.hidden_sizes, config.min_std, config.max_std,
-                                       config.init_mean_scale, config.init_std)
+                                       config.init_mean_scale, config.initial_stds(act_dim))
         actor.load_state_dict(payload["agent"]["actor"])
         normalizer = None
         if config.normalize_actor:

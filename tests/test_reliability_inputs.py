@@ -10,6 +10,7 @@ import contextlib
 import copy
 import hashlib
 import io
+import json
 import math
 import os
 import signal
@@ -61,6 +62,8 @@ def run_cli(argv):
     ("mpo.discount=2", "mpo.discount"), ("mpo.init_std=abc", "mpo.init_std"), ("mpo.init_std=5", "mpo.init_std"),
     ("mpo.init_std=0", "mpo.init_std"), ("dep.tau=inf", "dep.tau"), ("dep.buffer_size=1e9", "dep.buffer_size"),
     ("dep.regularization=400", "dep.regularization"), ("mpo.normalize_actor=maybe", "mpo.normalize_actor"),
+    ("mpo.init_std_scales=1,abc", "mpo.init_std_scales"), ("mpo.init_std_scales=1,nan", "finite numbers"),
+    ("mpo.init_std_scales=1,0", "a list of positive numbers"), ("mpo.init_std_scales=1,2", "set mpo.init_std too"),
 ])
 def test_bad_set_values_are_usage_errors(tmp_path, assignment, message):
     t0 = time.perf_counter()
@@ -81,6 +84,37 @@ def test_init_std_can_be_set_in_every_mode(mode):
     assert hparams.mpo.init_std == 0.1 and isinstance(hparams.mpo.init_std, float)
     hparams.override("mpo.init_std=none")
     assert hparams.mpo.init_std is None
+
+
+def test_init_std_scales_set_the_exploration_of_each_action():
+    import torch
+
+    from reflexdsl.agents.config import HyperParameters
+    from reflexdsl.agents.mpo import MPO
+
+    hparams = HyperParameters.for_mode("residual")
+    hparams.override("mpo.init_std=0.3")
+    hparams.override("mpo.init_std_scales=1,0.1,1,2")
+    hparams.validate()
+    assert hparams.mpo.init_std_scales == (1.0, 0.1, 1.0, 2.0)
+    agent = MPO(10, 4, hparams.mpo, seed=0)
+    _, std = agent.actor(torch.zeros(3, 10))
+    np.testing.assert_allclose(std.detach().numpy(), [[0.3, 0.03, 0.3, 0.6]] * 3, rtol=1e-3)
+    again = HyperParameters.from_dict(json.loads(json.dumps(hparams.to_dict())))  # a saved config.json
+    assert again.mpo.init_std_scales == (1.0, 0.1, 1.0, 2.0)
+    assert "init_std_scales" not in HyperParameters.for_mode("residual").to_dict()["mpo"]  # off: not recorded
+    hparams.override("mpo.init_std_scales=4,1,1,1")
+    with pytest.raises(ValueError, match="must lie in"):
+        hparams.validate()
+    hparams.override("mpo.init_std_scales=")
+    assert hparams.mpo.init_std_scales == ()
+
+
+def test_init_std_scales_must_fit_the_action_count(tmp_path):
+    code, _, err = run_cli(["train", "--mode", "residual", "--topology", RS2, "--steps", "2", "--envs", "1",
+                            "--eval-every", "0", "--no-tensorboard", "--set", "mpo.init_std=0.2",
+                            "--set", "mpo.init_std_scales=1,0.1,1", "--out", str(tmp_path / "run")])
+    assert code == 2 and "mpo.init_std_scales has 3 values for 4 actions" in err and "Traceback" not in err, err
 
 
 def test_init_std_trains_in_direct_mode(tmp_path):
