@@ -55,11 +55,15 @@ def register(subparsers) -> None:
                         "and ±0.5 on each slot to show it changes something")
     r.add_argument("--offset", type=float, default=0.2, help="constant offset per slot (default 0.2)")
     r.add_argument("--ou-std", type=float, default=0.2, help="OU stationary std on all slots (default 0.2)")
+    r.add_argument("--white-std", type=float, default=0.15,
+                   help="std of the white-noise probes, drawn anew every control step (default 0.15, the shipped "
+                        "recipes' exploration)")
     r.add_argument("--noise", type=float, nargs=2, metavar=("POS", "VEL"), default=(0.01, 0.05),
                    help="start noise: position (rad) and velocity (rad/s) std (default 0.01 0.05, as in training)")
     r.add_argument("--probes", default="zero,offset,ou,live",
                    help="which probes: zero (a = 0), offset (±--offset per slot), ou (OU on all slots), "
                         "ou-each (the same OU draw on one slot at a time), ou-but (on all slots but one), "
+                        "white, white-each, white-but (iid noise every step, as the trainer explores), "
                         "live (±0.5 per slot); comma-separated (default zero,offset,ou,live)")
     p.set_defaults(func=run)
 
@@ -77,7 +81,7 @@ def _check_args(args) -> None:
         raise UserError("--episode must be between 2 and 600 s")
     if args.first_seed is not None and args.first_seed < 0:
         raise UserError("--first-seed must be 0 or more")
-    for flag, value in (("--offset", args.offset), ("--ou-std", args.ou_std)):
+    for flag, value in (("--offset", args.offset), ("--ou-std", args.ou_std), ("--white-std", args.white_std)):
         if not (math.isfinite(value) and 0 < value <= 1):
             raise UserError(f"{flag} must be in (0, 1] (a residual action)")
     if not all(math.isfinite(v) and 0 <= v <= 1 for v in args.noise):
@@ -343,7 +347,7 @@ def _run_readiness(args, kernel, speed) -> int:
     settings = ReadinessSettings(topology=args.topology, params=args.params, speed=float(speed),
                                  starts=args.starts or 12, duration_s=args.episode or 25.0,
                                  first_seed=300 if args.first_seed is None else args.first_seed,
-                                 offset=args.offset, ou_std=args.ou_std, position_noise=args.noise[0],
+                                 offset=args.offset, ou_std=args.ou_std, white_std=args.white_std, position_noise=args.noise[0],
                                  velocity_noise=args.noise[1], kinds=tuple(args.probes.split(",")))
     total = len(probes(settings, list(kernel.residual_names))) * settings.starts
     workers = args.workers or os.cpu_count() or 1

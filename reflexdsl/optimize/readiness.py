@@ -6,6 +6,8 @@ action is not the policy's but a probe:
 - an Ornstein–Uhlenbeck a(t) on every slot (a policy that explores), stationary std S, time constant τ;
 - to find which slot an OU failure comes from: the same OU draw on one slot alone (`ou-each`), or on every slot
   but one (`ou-but`); the draw is the all-slot one with the other slots masked, so the rows compare directly;
+- white noise, a ~ N(0, σ²) independently every control step: what the trainer's Gaussian exploration does to the
+  gait (`white`, `white-each`, `white-but`, masked the same way);
 - a = ±B on one slot at a time, to see that every slot changes something (return, speed).
 Every probe uses the same starts (seeds first_seed, first_seed + 1, …), so the numbers compare directly
 with a = 0 on those starts.
@@ -34,6 +36,7 @@ class ReadinessSettings:
     offset: float = 0.2
     ou_std: float = 0.2
     ou_tau_s: float = 0.5
+    white_std: float = 0.15  # the shipped recipes' exploration std (mpo.init_std)
     live_offset: float = 0.5
     kinds: tuple[str, ...] = ("zero", "offset", "ou", "live")
 
@@ -41,7 +44,7 @@ class ReadinessSettings:
 @dataclass
 class Probe:
     label: str  # "a = 0", "a2 = +0.2", "OU 0.2", ...
-    kind: str  # zero | offset | ou | ou-each | ou-but | live
+    kind: str  # zero | offset | ou | ou-each | ou-but | white | white-each | white-but | live
     slot: int = -1
     value: float = 0.0
 
@@ -75,15 +78,16 @@ class _Runner:
 
         probe, seed = job
         s, k = self.settings, self.k
-        if probe.kind in OU_KINDS:
+        if probe.kind in NOISE_KINDS:
             rng = np.random.default_rng([seed, 7])
-            decay = math.exp(-self.step_s / s.ou_tau_s)
+            white = probe.kind.startswith("white")
+            decay = 0.0 if white else math.exp(-self.step_s / s.ou_tau_s)
             kick = probe.value * math.sqrt(1.0 - decay * decay)
             state = {"a": rng.normal(0.0, probe.value, k)}
             mask = np.ones(k)
-            if probe.kind == "ou-each":
+            if probe.kind.endswith("-each"):
                 mask = np.eye(k)[probe.slot]
-            elif probe.kind == "ou-but":
+            elif probe.kind.endswith("-but"):
                 mask[probe.slot] = 0.0
 
             def act(_obs):
@@ -104,8 +108,8 @@ class _Runner:
 
 
 
-OU_KINDS = ("ou", "ou-each", "ou-but")
-PROBE_KINDS = ("zero", "offset", "ou", "ou-each", "ou-but", "live")
+NOISE_KINDS = ("ou", "ou-each", "ou-but", "white", "white-each", "white-but")
+PROBE_KINDS = ("zero", "offset", *NOISE_KINDS, "live")
 
 
 def probes(settings: ReadinessSettings, slot_names: list[str]) -> list[Probe]:
@@ -117,11 +121,16 @@ def probes(settings: ReadinessSettings, slot_names: list[str]) -> list[Probe]:
     if "ou" in settings.kinds:
         out.append(Probe(f"OU std {settings.ou_std:g}, τ {settings.ou_tau_s:g} s, all slots", "ou", -1,
                          settings.ou_std))
-    for kind, where in (("ou-each", "{} alone"), ("ou-but", "all slots but {}")):
+    ou = f"OU std {settings.ou_std:g}, τ {settings.ou_tau_s:g} s"
+    white = f"white noise std {settings.white_std:g} per step"
+    for kind, what, std, where in (("ou-each", ou, settings.ou_std, "{} alone"),
+                                   ("ou-but", ou, settings.ou_std, "all slots but {}"),
+                                   ("white", white, settings.white_std, "all slots"),
+                                   ("white-each", white, settings.white_std, "{} alone"),
+                                   ("white-but", white, settings.white_std, "all slots but {}")):
         if kind in settings.kinds:
-            for i, name in enumerate(slot_names):
-                out.append(Probe(f"OU std {settings.ou_std:g}, τ {settings.ou_tau_s:g} s, {where.format(name)}", kind, i,
-                                 settings.ou_std))
+            for i, name in (enumerate(slot_names) if "{}" in where else [(-1, "")]):
+                out.append(Probe(f"{what}, {where.format(name)}", kind, i, std))
     if "live" in settings.kinds:
         for i, name in enumerate(slot_names):
             for sign in (1.0, -1.0):

@@ -76,6 +76,7 @@ def test_a_topology_without_slots_says_so(capsys):
     (["--duration", "1e9"], "--duration must be between", 2),
     (["--save-inputs", "no/such/dir/x.npz"], "the folder does not exist", 2),
     (["--readiness", "--probes", "ou,ou-some"], "unknown kind(s) ou-some", 2),
+    (["--readiness", "--white-std", "0"], "--white-std must be in (0, 1]", 2),
 ])
 def test_bad_inputs(argv, message, code, capsys):
     assert main(["inspect", RS2, "--params", RS2_12, *argv]) == code
@@ -128,20 +129,23 @@ def test_readiness_needs_slots(capsys):
     assert "has no residual slots to probe" in capsys.readouterr().err
 
 
-def test_ou_attribution_probes_mask_the_all_slot_draw(monkeypatch):
-    """`ou-each` and `ou-but` drive the all-slot OU draw of the same start with the other slots masked."""
+@pytest.mark.parametrize("family", ["ou", "white"])
+def test_noise_attribution_probes_mask_the_all_slot_draw(monkeypatch, family):
+    """`-each` and `-but` drive the all-slot draw of the same start with the other slots masked; OU is slow,
+    white noise is drawn anew every control step (the trainer's exploration)."""
     from reflexdsl.agents import evaluation
     from reflexdsl.optimize import readiness as ready
 
     settings = ready.ReadinessSettings(RS2, RS2_12, 1.2, starts=1, duration_s=2.0,
-                                       kinds=("zero", "ou", "ou-each", "ou-but"))
+                                       kinds=("zero", family, f"{family}-each", f"{family}-but"))
     labels = [p.label for p in ready.probes(settings, ["a1", "a2", "a3", "a4"])]
     assert labels[0] == "a = 0" and len(labels) == 1 + 1 + 4 + 4
-    assert "OU std 0.2, τ 0.5 s, a2 alone" in labels and "OU std 0.2, τ 0.5 s, all slots but a2" in labels
+    assert any(label.endswith(", a2 alone") for label in labels)
+    assert any(label.endswith(", all slots but a2") for label in labels)
 
     def record(_env, act, seed):
-        return {"actions": np.array([act(None) for _ in range(50)]), "fell": False, "return": 0.0,
-                "speed": 1.0, "length": 50}
+        return {"actions": np.array([act(None) for _ in range(400)]), "fell": False, "return": 0.0,
+                "speed": 1.0, "length": 400}
 
     runner = ready._Runner(settings)
     captured = {}
@@ -153,10 +157,12 @@ def test_ou_attribution_probes_mask_the_all_slot_draw(monkeypatch):
         runner((ready.Probe("", kind, slot, 0.2), 300))
         return captured["a"]["actions"]
 
-    full = actions("ou", -1)
+    full = actions(family, -1)
     assert np.abs(full).max() > 0.05 and np.all(np.abs(full) <= 1)
+    lag1 = np.mean([np.corrcoef(full[1:, i], full[:-1, i])[0, 1] for i in range(4)])
+    assert lag1 > 0.9 if family == "ou" else abs(lag1) < 0.15
     for slot in range(4):
-        alone, rest = actions("ou-each", slot), actions("ou-but", slot)
+        alone, rest = actions(f"{family}-each", slot), actions(f"{family}-but", slot)
         np.testing.assert_array_equal(alone[:, slot], full[:, slot])
         assert not np.delete(alone, slot, axis=1).any() and not rest[:, slot].any()
         np.testing.assert_array_equal(alone + rest, full)
