@@ -164,6 +164,13 @@ class Protocol(_Strict):
         for name in names:
             if names.count(name) > 1:
                 raise ValueError(f"two conditions are named {name!r}")
+        for cond in self.conditions:
+            if not any(self.applies(cond, c) for c in self.controllers):
+                speeds = ", ".join(f"{v:g}" for v in cond.speeds) if cond.speeds is not None else "any"
+                methods = ", ".join(cond.methods) if cond.methods is not None else "any"
+                have = ", ".join(sorted({f"{c.method} at {c.speed:g} m/s" for c in self.controllers}))
+                raise ValueError(f"condition {cond.name!r} applies to no controller (its speeds: {speeds}; "
+                                 f"methods: {methods}; the controllers: {have})")
         for ref in [self.report.filmstrip_condition, *(v.condition for v in self.report.videos)]:
             if ref is not None and ref not in names:
                 raise ValueError(f"report: no condition named {ref!r} (conditions: {', '.join(names)})")

@@ -88,6 +88,14 @@ def test_a_mistake_is_reported_at_its_line(old, new, line, words):
     assert any(m.startswith(f"p.toml:{line}: ") and words in m for m in message.splitlines()), message
 
 
+def test_a_condition_for_no_controller_is_refused():
+    """A protocol copied to another speed that keeps `speeds = [1.2]` in a condition would run nothing for it."""
+    text = GOOD.replace('weakness = { soleus = 0.9 }', 'weakness = { soleus = 0.9 }\nspeeds = [0.8]', 1)
+    message = _error(text)
+    assert "condition 'weak' applies to no controller (its speeds: 0.8" in message, message
+    assert "at 1.2 m/s" in message
+
+
 def test_locate_finds_keys_inside_the_nth_table():
     text = "[[a]]\nx = 1\n[[a]]\ny = 2\nx = 3\n[b]\nx = 4\n"
     assert locate(text, ("a", 1, "x")) == 5
