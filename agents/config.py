@@ -239,9 +239,10 @@ def _convert(text: str, current: Any, name: str, hint: Any = None) -> Any:
                 raise ValueError(f"{name}={shown!r}: expected a finite number")
             return value
         if kind is tuple:
-            if not text.strip("()[] "):
+            inner = text.strip("()[] ")
+            if not inner:
                 return ()
-            parts = text.strip("()[] ").split(",")
+            parts = inner.split(",")
             if _element_type(hint) is float:
                 values = tuple(float(part) for part in parts)
                 if not all(math.isfinite(v) for v in values):

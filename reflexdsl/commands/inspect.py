@@ -347,8 +347,9 @@ def _run_readiness(args, kernel, speed) -> int:
     settings = ReadinessSettings(topology=args.topology, params=args.params, speed=float(speed),
                                  starts=args.starts or 12, duration_s=args.episode or 25.0,
                                  first_seed=300 if args.first_seed is None else args.first_seed,
-                                 offset=args.offset, ou_std=args.ou_std, white_std=args.white_std, position_noise=args.noise[0],
-                                 velocity_noise=args.noise[1], kinds=tuple(args.probes.split(",")))
+                                 offset=args.offset, ou_std=args.ou_std, white_std=args.white_std,
+                                 position_noise=args.noise[0], velocity_noise=args.noise[1],
+                                 kinds=tuple(args.probes.split(",")))
     total = len(probes(settings, list(kernel.residual_names))) * settings.starts
     workers = args.workers or os.cpu_count() or 1
     slot_names, results = _with_progress(total, "episode", lambda progress: readiness(settings, workers=workers,

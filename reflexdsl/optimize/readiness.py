@@ -118,19 +118,18 @@ def probes(settings: ReadinessSettings, slot_names: list[str]) -> list[Probe]:
         for i, name in enumerate(slot_names):
             for sign in (1.0, -1.0):
                 out.append(Probe(f"{name} = {sign * settings.offset:+g}", "offset", i, sign * settings.offset))
-    if "ou" in settings.kinds:
-        out.append(Probe(f"OU std {settings.ou_std:g}, τ {settings.ou_tau_s:g} s, all slots", "ou", -1,
-                         settings.ou_std))
-    ou = f"OU std {settings.ou_std:g}, τ {settings.ou_tau_s:g} s"
-    white = f"white noise std {settings.white_std:g} per step"
-    for kind, what, std, where in (("ou-each", ou, settings.ou_std, "{} alone"),
-                                   ("ou-but", ou, settings.ou_std, "all slots but {}"),
-                                   ("white", white, settings.white_std, "all slots"),
-                                   ("white-each", white, settings.white_std, "{} alone"),
-                                   ("white-but", white, settings.white_std, "all slots but {}")):
-        if kind in settings.kinds:
-            for i, name in (enumerate(slot_names) if "{}" in where else [(-1, "")]):
-                out.append(Probe(f"{what}, {where.format(name)}", kind, i, std))
+    for kind in NOISE_KINDS:  # "ou" / "white" on all slots; "-each" one slot alone; "-but" all slots but one
+        if kind not in settings.kinds:
+            continue
+        if kind.startswith("ou"):
+            what, std = f"OU std {settings.ou_std:g}, τ {settings.ou_tau_s:g} s", settings.ou_std
+        else:
+            what, std = f"white noise std {settings.white_std:g} per step", settings.white_std
+        if kind in ("ou", "white"):
+            out.append(Probe(f"{what}, all slots", kind, -1, std))
+        for i, name in enumerate(slot_names if "-" in kind else []):
+            where = f"{name} alone" if kind.endswith("-each") else f"all slots but {name}"
+            out.append(Probe(f"{what}, {where}", kind, i, std))
     if "live" in settings.kinds:
         for i, name in enumerate(slot_names):
             for sign in (1.0, -1.0):
