@@ -7,6 +7,9 @@ import pytest
 
 import reflexdsl
 from reflexdsl.cli import main
+from reflexdsl.lang.model.names import parameter_table
+from reflexdsl.lang.passes.pipeline import resolve
+from reflexdsl.lang.tools.paramfile import carry_params
 
 
 def test_round_trip_kernel_and_topology(tmp_path, rs2):
@@ -103,3 +106,53 @@ def test_params_command(tmp_path, rs2, capsys, topologies):
     assert main(["params", str(topologies / "h0918_rs2.reflex"), "--residual", "sw.soleus.KF"]) == 1
     assert "did you mean" in capsys.readouterr().err
     assert main(["params", str(topologies / "h0918_rs2.reflex"), "--residual", ","]) == 2
+
+
+def test_carry_between_topologies(tmp_path, rs2, topologies):
+    """The signed-length RS2 shares every name with RS2: every value and the walker's extras come along."""
+    signed = reflexdsl.load(topologies / "h0918_rs2_signed.reflex")
+    good = _good(rs2)
+    good["params"]["all.soleus.KF"] = 0.8759
+    good["extra"] = {"speed": 1.2, "init_offsets": {"hip_flexion_r": 0.1}, "optimization": {"generations": 3}}
+    got = carry_params(_write(tmp_path, good), signed)
+    assert got.source_topology == "h0918_rs2" and got.values["all.soleus.KF"] == 0.8759
+    assert len(got.carried) == len(got.values) and got.from_literals == () and got.dropped == ()
+    assert got.extra == {"speed": 1.2, "init_offsets": {"hip_flexion_r": 0.1}}  # the optimizer's record stays behind
+    # GH2010 shares a few names: the rest keep its literals, RS2's others are dropped
+    gh = reflexdsl.load(topologies / "h0918_gh2010.reflex")
+    part = carry_params(_write(tmp_path, good), gh)
+    literal = {s.name: s.value for s in parameter_table(resolve(gh)).specs}
+    assert part.carried and part.from_literals and part.dropped
+    assert all(part.values[n] == literal[n] for n in part.from_literals)
+    assert all(part.values[n] == good["params"][n] for n in part.carried)
+
+
+def test_params_carry_command(tmp_path, rs2, capsys, topologies):
+    good = _good(rs2)
+    good["params"]["st.iliopsoas.L0"] = 0.71
+    src = _write(tmp_path, good)
+    out = tmp_path / "signed.params.json"
+    signed = str(topologies / "h0918_rs2_signed.reflex")
+    assert main(["params", signed, "--carry", src, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "carried 46 of 46 values" in text and f"wrote {out}" in text
+    pf = reflexdsl.read_params(out, reflexdsl.load(signed))  # a valid file of the signed topology
+    assert pf.values["st.iliopsoas.L0"] == 0.71 and pf.extra["provenance"]["carried_from"] == src
+    # bad inputs: no data is lost, every refusal says why
+    before = out.read_bytes()
+    assert main(["params", signed, "--carry", src, "--out", str(out)]) == 2
+    assert "exists" in capsys.readouterr().err and out.read_bytes() == before
+    assert main(["params", signed, "--carry", src, "--params", src]) == 2
+    assert "use one" in capsys.readouterr().err
+    assert main(["params", signed, "--out", str(tmp_path / "x.json")]) == 2
+    assert "add --carry" in capsys.readouterr().err
+    assert main(["params", signed, "--carry", str(tmp_path / "none.json")]) == 1
+    assert "E701" in capsys.readouterr().err
+    wild = _good(rs2)
+    wild["params"] = {"no.such.KL": 1.0}
+    assert main(["params", signed, "--carry", _write(tmp_path, wild)]) == 1
+    assert "E704" in capsys.readouterr().err
+    outside = _good(rs2)
+    outside["params"]["st.iliopsoas.L0"] = 5.0
+    assert main(["params", signed, "--carry", _write(tmp_path, outside)]) == 1
+    assert "outside its bounds" in capsys.readouterr().err

@@ -117,12 +117,17 @@ def _extra_problem(extra: dict) -> str | None:
     return None
 
 
-def read_params(path: str | os.PathLike, topo: Topology) -> ParamFile:
-    """Read and validate a parameter file against `topo`."""
+def _fail(where: str, code: str, message: str, hint: str | None = None) -> ReflexError:
+    return ReflexError([make(code, where, None, message, hint)])
+
+
+def _read_doc(path: str | os.PathLike) -> tuple[dict, dict, dict]:
+    """The parsed document of a parameter file, its `params` and its `extra`, with everything checked that does
+    not depend on a topology (E701, E702)."""
     where = str(path)
 
     def fail(code: str, message: str, hint: str | None = None) -> ReflexError:
-        return ReflexError([make(code, where, None, message, hint)])
+        return _fail(where, code, message, hint)
 
     try:
         if Path(path).exists() and not Path(path).is_file():  # a FIFO would block the read forever
@@ -151,6 +156,25 @@ def read_params(path: str | os.PathLike, topo: Topology) -> ParamFile:
     problem = _extra_problem(extra)
     if problem:
         raise fail("E702", problem, "`reflexdsl optimize` writes these; fix or remove the entry")
+    return doc, params, extra
+
+
+def _checked_value(where: str, spec, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise _fail(where, "E705", f"`{spec.name}` = {v!r} is not a finite number")
+    if not spec.lower <= v <= spec.upper:
+        raise _fail(where, "E705", f"`{spec.name}` = {v:g} lies outside its bounds [{spec.lower:g}, {spec.upper:g}]")
+    return float(v)
+
+
+def read_params(path: str | os.PathLike, topo: Topology) -> ParamFile:
+    """Read and validate a parameter file against `topo`."""
+    where = str(path)
+
+    def fail(code: str, message: str, hint: str | None = None) -> ReflexError:
+        return _fail(where, code, message, hint)
+
+    doc, params, extra = _read_doc(path)
     want_hash = structure_hash(resolve(topo))
     if doc.get("topology") != topo.name:
         raise fail("E703", f"the file is for topology {doc.get('topology')!r}, not {topo.name!r}",
@@ -171,13 +195,40 @@ def read_params(path: str | os.PathLike, topo: Topology) -> ParamFile:
         if missing:
             parts.append(f"missing names: {', '.join(missing[:5])}" + (" …" if len(missing) > 5 else ""))
         raise fail("E704", "; ".join(parts), "parameter files use canonical names (`reflexdsl params TOPOLOGY`)")
-    values: dict[str, float] = {}
-    for spec in table.specs:
-        v = params[spec.name]
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise fail("E705", f"`{spec.name}` = {v!r} is not a finite number")
-        if not spec.lower <= v <= spec.upper:
-            raise fail("E705", f"`{spec.name}` = {v:g} lies outside its bounds [{spec.lower:g}, {spec.upper:g}]")
-        values[spec.name] = float(v)
+    values = {spec.name: _checked_value(where, spec, params[spec.name]) for spec in table.specs}
     return ParamFile(path=where, topology=str(doc["topology"]), topology_hash=want_hash, values=values,
                      extra=extra, names=table.names)
+
+
+@dataclass
+class Carried:
+    """Values carried from a parameter file of another topology (`carry_params`)."""
+    values: dict[str, float]  # every parameter of the target topology, in its order
+    extra: dict[str, Any]
+    source_topology: str
+    carried: tuple[str, ...]  # names taken from the file
+    from_literals: tuple[str, ...]  # names the file lacks: the target topology's own values
+    dropped: tuple[str, ...]  # names of the file the target topology does not have
+
+
+def carry_params(path: str | os.PathLike, topo: Topology) -> Carried:
+    """Carry the values of a parameter file written for another topology (or another structure of this one) into
+    `topo`, by canonical name: what both have is taken from the file, what the file lacks keeps `topo`'s literal,
+    what `topo` lacks is dropped.  A carried value outside `topo`'s bounds is an error (E705), so the result is
+    always a valid parameter file of `topo`.  The walker's entries of `extra` (speed, initial offsets, pelvis
+    height) come along; the optimizer's records do not, since they describe another topology's run."""
+    where = str(path)
+    doc, params, extra = _read_doc(path)
+    table = _table(topo)
+    spec_of = {spec.name: spec for spec in table.specs}
+    carried = tuple(n for n in table.names if n in params)
+    if not carried:
+        raise _fail(where, "E704", f"no parameter name of the file is one of {topo.name!r}'s",
+                    "carry values between topologies that share pathways (`reflexdsl params TOPOLOGY` lists names)")
+    values = {n: (_checked_value(where, spec_of[n], params[n]) if n in params else float(spec_of[n].value))
+              for n in table.names}
+    kept = {k: extra[k] for k in ("speed", "init_offsets", "pelvis_height_offset") if k in extra}
+    return Carried(values=values, extra=kept, source_topology=str(doc.get("topology")), carried=carried,
+                   from_literals=tuple(n for n in table.names if n not in params),
+                   dropped=tuple(n for n in params if n not in spec_of))
+
