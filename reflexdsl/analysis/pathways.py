@@ -5,7 +5,10 @@ constant), pooled over legs.  For each we report the share of its group's time i
 above threshold; the others: non-zero), its mean and peak contribution to the target's stimulation while its
 group is active, and its share of everything the target received (Σ|contribution| over the run).  A term that
 is never active is *silent*; a residual slot whose terms are all silent (or active less than a stated share of
-their group's time) cannot modulate anything.
+their group's time) cannot modulate anything.  Nor can a slot whose terms are active while their muscle's summed
+stimulation sits clamped at an output bound (a signed length term below its threshold pulls the sum under the
+0.01 floor): the *reaching* share counts only the time the target is inside the output range, and a slot active
+often enough but reaching too rarely is *clamped*.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ class TermActivity:
     peak: float  # largest |contribution|
     target_share: float  # Σ|contribution| / Σ|all contributions to the target|
     silent: bool
+    reaching_share: float = 0.0  # of its group's time: active with the target's stimulation not clamped
 
 
 @dataclass
@@ -46,6 +50,8 @@ class SlotActivity:
     terms: int
     silent: bool
     weak: bool  # active, but less than SLOT_MIN_SHARE of its group's time
+    reaching_share: float = 0.0
+    clamped: bool = False  # active often enough, but its target clamped at an output bound all but < SLOT_MIN_SHARE
 
 
 def term_activity(plan, trace: TermTrace) -> list[TermActivity]:
@@ -77,7 +83,7 @@ def term_activity(plan, trace: TermTrace) -> list[TermActivity]:
             active_share=share, mean=float(values.mean()) if steps else 0.0,
             peak=float(np.abs(values).max()) if steps else 0.0,
             target_share=float(magnitude[cols].sum() / total) if total > 0 else 0.0,
-            silent=share <= SILENT_SHARE))
+            silent=share <= SILENT_SHARE, reaching_share=active_share(trace, cols, reaching=True)))
     return rows
 
 
@@ -85,8 +91,10 @@ def slot_activity(plan, trace: TermTrace) -> list[SlotActivity]:
     out = []
     for name, param, cols in zip(plan.residual_names, plan.residual_params, slot_terms(plan), strict=True):
         share = active_share(trace, cols)
+        reaching = active_share(trace, cols, reaching=True)
         out.append(SlotActivity(slot=name, param=param, active_share=share, terms=len(cols),
-                                silent=share <= SILENT_SHARE, weak=SILENT_SHARE < share < SLOT_MIN_SHARE))
+                                silent=share <= SILENT_SHARE, weak=SILENT_SHARE < share < SLOT_MIN_SHARE,
+                                reaching_share=reaching, clamped=share >= SLOT_MIN_SHARE and reaching < SLOT_MIN_SHARE))
     return out
 
 
@@ -95,6 +103,9 @@ def warnings(terms: list[TermActivity], slots: list[SlotActivity]) -> list[str]:
            f"modulate anything through it" for s in slots if s.silent]
     out += [f"weak residual slot {s.slot} = {s.param}: active in {100 * s.active_share:.1f} % of its group's time "
             f"(< {100 * SLOT_MIN_SHARE:.0f} %)" for s in slots if s.weak]
+    out += [f"clamped residual slot {s.slot} = {s.param}: its pathway is active in {100 * s.active_share:.1f} % of "
+            f"its group's time, but its muscle's stimulation is clamped at an output bound all but "
+            f"{100 * s.reaching_share:.1f} %, so the policy changes little through it" for s in slots if s.clamped]
     out += [f"silent pathway term {t.group}.{t.target} <- {t.source} {t.kind} (gain {t.gain})"
             for t in terms if t.silent]
     return out
@@ -113,10 +124,13 @@ def markdown(terms: list[TermActivity], slots: list[SlotActivity], title: str) -
                      f"{100 * t.active_share:.1f} % | {t.mean:+.4f} | {t.peak:.4f} | {100 * t.target_share:.1f} % | "
                      f"{flag} |")
     if slots:
-        lines += ["", "## Residual slots", "", "| slot | parameter | terms | active | |", "|---|---|---:|---:|---|"]
+        lines += ["", "## Residual slots", "",
+                  "*reaching*: active while the target's stimulation is inside the output range (not clamped).", "",
+                  "| slot | parameter | terms | active | reaching | |", "|---|---|---:|---:|---:|---|"]
         for s in slots:
-            flag = "**silent**" if s.silent else ("**weak**" if s.weak else "")
-            lines.append(f"| {s.slot} | `{s.param}` | {s.terms} | {100 * s.active_share:.1f} % | {flag} |")
+            flag = ("**silent**" if s.silent else "**weak**" if s.weak else "**clamped**" if s.clamped else "")
+            lines.append(f"| {s.slot} | `{s.param}` | {s.terms} | {100 * s.active_share:.1f} % | "
+                         f"{100 * s.reaching_share:.1f} % | {flag} |")
     return "\n".join(lines) + "\n"
 
 

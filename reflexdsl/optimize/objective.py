@@ -38,6 +38,8 @@ class ObjectiveWeights:
     settle_s: float = 2.0  # speed is measured after this much time
     slot_activity: float = 0.0  # × Σ_slots [slot_min_share − active share of the slot's terms]_+ (off by default)
     slot_min_share: float = 0.2  # a slot's terms should be active in at least this share of their group's time
+    slot_reach: float = 0.0  # × Σ_slots [slot_min_share − reaching share]_+: active with the target not clamped at
+    # an output bound (off by default; a signed term can sit active under the 0.01 floor and move nothing)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -237,7 +239,7 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
         for e, a in enumerate(actions):
             if a is not None:
                 residual_steps[:len(a), e] = a
-    record = keep_inputs or (w.slot_activity > 0 and n_slots > 0)
+    record = keep_inputs or ((w.slot_activity > 0 or w.slot_reach > 0) and n_slots > 0)
     if record:
         sensors = {key: np.zeros((max_steps, n_jobs, value[0].size)) for key, value in walkers.sensors.items()}
         phases = np.zeros((max_steps, n_jobs, 2), dtype=np.intp)
@@ -320,9 +322,13 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
             k = int(steps[e])
             inputs = {"sensors": {key: v[:k, e] for key, v in sensors.items()},
                       "phases": phases[:k, e], "residual": None if actions[e] is None else actions[e][:k]}
-        if w.slot_activity > 0 and n_slots > 0:
-            terms["slot_activity"] = w.slot_activity * slot_silence(
-                kernel, job.params, inputs["sensors"], inputs["phases"], inputs["residual"], w.slot_min_share)
+        if (w.slot_activity > 0 or w.slot_reach > 0) and n_slots > 0:
+            active, reaching = slot_silence(kernel, job.params, inputs["sensors"], inputs["phases"],
+                                            inputs["residual"], w.slot_min_share)
+            if w.slot_activity > 0:
+                terms["slot_activity"] = w.slot_activity * active
+            if w.slot_reach > 0:
+                terms["slot_reach"] = w.slot_reach * reaching
         if not all(math.isfinite(v) for v in terms.values()):
             terms = {k: (v if math.isfinite(v) else 1e3) for k, v in terms.items()}
         result = {"cost": float(sum(terms.values())), "terms": terms, "time": t_end, "survived": survived,
@@ -344,12 +350,15 @@ def run_episode(walkers, init, settings: EpisodeSettings, perturbation: SlotPert
                         keep_inputs)[0]
 
 
-def slot_silence(kernel, params, sensors, phases, actions, min_share: float) -> float:
+def slot_silence(kernel, params, sensors, phases, actions, min_share: float) -> tuple[float, float]:
     """Σ over slots of how far the share of group time in which the slot's terms are active falls short of
-    `min_share` (0 when every slot is alive), for one env's recorded inputs and parameter vector."""
+    `min_share` (0 when every slot is alive), and the same for the reaching share (active with the target's
+    stimulation inside the output range), for one env's recorded inputs and parameter vector."""
     plan = kernel.plan
     trace = trace_terms(plan, params, sensor_rows(plan, sensors), phases, actions)
-    return float(sum(max(0.0, min_share - active_share(trace, cols)) for cols in slot_terms(plan)))
+    columns = slot_terms(plan)
+    return (float(sum(max(0.0, min_share - active_share(trace, cols)) for cols in columns)),
+            float(sum(max(0.0, min_share - active_share(trace, cols, reaching=True)) for cols in columns)))
 
 
 DEFAULT_BATCH_ENVS = 32  # walkers per BatchWalker call in a worker (docs/PERFORMANCE.md, "Batched walker")

@@ -57,6 +57,39 @@ def test_trace_sums_to_the_kernel_stimulation(path, seed):
     assert not np.any(trace.contribution[~trace.in_group]) and not np.any(trace.active[~trace.in_group])
 
 
+@pytest.mark.parametrize("path", [RS2, "topologies/h0918_rs2_signed.reflex"])
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_a_reaching_term_is_active_and_its_muscle_inside_the_output_range(path, seed):
+    kernel = reflexdsl.compile(reflexdsl.load(path))
+    rng = np.random.default_rng(seed)
+    sensors, phases, residual = _random_record(kernel, 60, rng)
+    expected = _kernel_outputs(kernel, sensors, phases, residual)
+    trace = trace_terms(kernel.plan, kernel.params, sensor_rows(kernel.plan, sensors), phases, residual)
+    assert not np.any(trace.reaches & ~trace.active)
+    low, high = kernel.plan.output
+    for k, term in enumerate(kernel.plan.terms):
+        u = expected[:, term.target]
+        assert np.all((u[trace.reaches[:, k]] > low) & (u[trace.reaches[:, k]] < high))
+        clamped = trace.active[:, k] & ((u <= low) | (u >= high))
+        assert not np.any(trace.reaches[clamped, k])
+
+
+def test_a_signed_slot_under_the_output_floor_is_clamped():
+    """The signed swing-hamstrings length term with its threshold above every length: active (non-zero) all the
+    time, but it pulls the muscle under the 0.01 floor, so a1 moves nothing."""
+    kernel = reflexdsl.compile(reflexdsl.load("topologies/h0918_rs2_signed.reflex"))
+    params = kernel.params.copy()
+    params[kernel.param_index("sw.hamstrings.L0")] = 2.0
+    sensors, phases, residual = _random_record(kernel, 200, np.random.default_rng(3))
+    trace = trace_terms(kernel.plan, params, sensor_rows(kernel.plan, sensors), phases, residual)
+    a1 = slot_activity(kernel.plan, trace)[0]
+    assert a1.slot == "a1" and a1.active_share == 1.0 and a1.reaching_share == 0.0
+    assert a1.clamped and not a1.silent and not a1.weak
+    assert any(w.startswith("clamped residual slot a1") for w in warnings(term_activity(kernel.plan, trace),
+                                                                          [a1]))
+
+
 @pytest.fixture(scope="module")
 def walk_record():
     """Five seconds of the shipped 1.2 m/s controller with random residual actions."""

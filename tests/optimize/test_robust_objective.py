@@ -105,6 +105,22 @@ def test_slot_activity_term_penalizes_a_silent_slot(candidate):
     assert Evaluator(text, "rs2", settings, space.names)(x)["terms"]["slot_activity"] < 2.0
 
 
+def test_slot_reach_term_sees_a_slot_clamped_under_the_output_floor(candidate):
+    """Signed length: with sw.hamstrings.L0 above every swing length the a1 term is active (non-zero) the whole
+    swing, so slot_activity is satisfied, but it pulls the swing hamstrings under the 0.01 floor: slot_reach
+    charges the full 10 × 0.2 for it."""
+    _, space = candidate
+    signed = Path("topologies/h0918_rs2_signed.reflex").read_text()
+    settings = EpisodeSettings(target_speed=1.2, duration_s=3.0, n_initial_states=1,
+                               weights=ObjectiveWeights(slot_activity=10.0, slot_reach=10.0))
+    x = space.x0.copy()
+    x[space.names.index("sw.hamstrings.L0")] = 2.0
+    terms = Evaluator(signed, "signed", settings, space.names)(x)["terms"]
+    assert terms["slot_activity"] == pytest.approx(0.0) and terms["slot_reach"] == pytest.approx(2.0)
+    x[space.names.index("sw.hamstrings.L0")] = 0.5  # below every length: the term adds, the muscle leaves the floor
+    assert Evaluator(signed, "signed", settings, space.names)(x)["terms"]["slot_reach"] < 2.0
+
+
 @pytest.mark.parametrize(("argv", "message"), [
     (["--perturbed-states", "2"], "needs a perturbation"),
     (["--slot-offset", "2"], "--slot-offset must be a number in [0, 1]"),

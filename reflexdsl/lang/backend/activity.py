@@ -30,13 +30,20 @@ class TermTrace:
     contribution: np.ndarray  # what the term added to its target (0 outside its group or while gated)
     in_group: np.ndarray  # bool: the term's group is active for its leg
     active: np.ndarray  # bool: in its group, not gated, and (for clipped terms) above its threshold
+    reaches: np.ndarray  # bool: active, and its target's sum lies inside the output range (not clamped), so a
+    # small change of the term changes the stimulation
 
     def stimulation(self, plan: KernelPlan) -> np.ndarray:
         """(steps, muscles): Σ of the terms onto their targets, clamped to the output range."""
-        targets = np.array([t.target for t in plan.terms], dtype=np.intp)
-        u = np.zeros((self.contribution.shape[0], len(plan.muscles)))
-        np.add.at(u.T, targets, self.contribution.T)
-        return np.clip(u, plan.output[0], plan.output[1])
+        return np.clip(_target_sums(plan, self.contribution), plan.output[0], plan.output[1])
+
+
+def _target_sums(plan: KernelPlan, contribution: np.ndarray) -> np.ndarray:
+    """(steps, muscles): Σ of the terms onto their targets, before the output clamp."""
+    targets = np.array([t.target for t in plan.terms], dtype=np.intp)
+    u = np.zeros((contribution.shape[0], len(plan.muscles)))
+    np.add.at(u.T, targets, contribution.T)
+    return u
 
 
 def sensor_rows(plan: KernelPlan, sensors: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -115,7 +122,10 @@ def trace_terms(plan: KernelPlan, params: np.ndarray, rows: np.ndarray, phases: 
     live = in_group & passed
     contribution = np.where(live, contribution, 0.0)
     above = np.where(clip[None, :], delta > 0, contribution != 0)
-    return TermTrace(contribution=contribution, in_group=in_group, active=live & above)
+    active = live & above
+    u = _target_sums(plan, contribution)[:, [k.target for k in terms]]
+    inside = (u > plan.output[0]) & (u < plan.output[1])
+    return TermTrace(contribution=contribution, in_group=in_group, active=active, reaches=active & inside)
 
 
 def slot_terms(plan: KernelPlan) -> list[list[int]]:
@@ -127,9 +137,11 @@ def slot_terms(plan: KernelPlan) -> list[list[int]]:
     return out
 
 
-def active_share(trace: TermTrace, columns: list[int]) -> float:
-    """The share of the terms' group time in which they are active (pooled over the given terms)."""
+def active_share(trace: TermTrace, columns: list[int], *, reaching: bool = False) -> float:
+    """The share of the terms' group time in which they are active (pooled over the given terms); with
+    `reaching`, active while their target's stimulation is not clamped at an output bound."""
     if not columns:
         return 0.0
     in_group = trace.in_group[:, columns].sum()
-    return float(trace.active[:, columns].sum() / in_group) if in_group else 0.0
+    mask = trace.reaches if reaching else trace.active
+    return float(mask[:, columns].sum() / in_group) if in_group else 0.0
