@@ -39,7 +39,7 @@ class TermActivity:
     peak: float  # largest |contribution|
     target_share: float  # Σ|contribution| / Σ|all contributions to the target|
     silent: bool
-    reaching_share: float = 0.0  # of its group's time: active with the target's stimulation not clamped
+    reaching_share: float  # of its group's time: active with the target's stimulation not clamped
 
 
 @dataclass
@@ -50,8 +50,8 @@ class SlotActivity:
     terms: int
     silent: bool
     weak: bool  # active, but less than SLOT_MIN_SHARE of its group's time
-    reaching_share: float = 0.0
-    clamped: bool = False  # active often enough, but its target clamped at an output bound all but < SLOT_MIN_SHARE
+    reaching_share: float
+    clamped: bool  # active often enough, but its target clamped at an output bound all but < SLOT_MIN_SHARE
 
 
 def term_activity(plan, trace: TermTrace) -> list[TermActivity]:

@@ -239,7 +239,8 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
         for e, a in enumerate(actions):
             if a is not None:
                 residual_steps[:len(a), e] = a
-    record = keep_inputs or ((w.slot_activity > 0 or w.slot_reach > 0) and n_slots > 0)
+    score_slots = (w.slot_activity > 0 or w.slot_reach > 0) and n_slots > 0
+    record = keep_inputs or score_slots
     if record:
         sensors = {key: np.zeros((max_steps, n_jobs, value[0].size)) for key, value in walkers.sensors.items()}
         phases = np.zeros((max_steps, n_jobs, 2), dtype=np.intp)
@@ -322,7 +323,7 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
             k = int(steps[e])
             inputs = {"sensors": {key: v[:k, e] for key, v in sensors.items()},
                       "phases": phases[:k, e], "residual": None if actions[e] is None else actions[e][:k]}
-        if (w.slot_activity > 0 or w.slot_reach > 0) and n_slots > 0:
+        if score_slots:
             active, reaching = slot_silence(kernel, job.params, inputs["sensors"], inputs["phases"],
                                             inputs["residual"], w.slot_min_share)
             if w.slot_activity > 0:

@@ -10,6 +10,7 @@ Reading validates everything and raises ReflexError (E701–E705), never returni
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -125,10 +126,7 @@ def _read_doc(path: str | os.PathLike) -> tuple[dict, dict, dict]:
     """The parsed document of a parameter file, its `params` and its `extra`, with everything checked that does
     not depend on a topology (E701, E702)."""
     where = str(path)
-
-    def fail(code: str, message: str, hint: str | None = None) -> ReflexError:
-        return _fail(where, code, message, hint)
-
+    fail = functools.partial(_fail, where)
     try:
         if Path(path).exists() and not Path(path).is_file():  # a FIFO would block the read forever
             raise fail("E701", "not a regular file", "give the path of a .params.json file")
@@ -140,8 +138,8 @@ def _read_doc(path: str | os.PathLike) -> tuple[dict, dict, dict]:
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ReflexError([make("E701", where, None, f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}",
-                                "a parameter file is written by `reflexdsl optimize` or reflexdsl.write_params")]) from None
+        raise fail("E701", f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}",
+                   "a parameter file is written by `reflexdsl optimize` or reflexdsl.write_params") from None
     except (ValueError, RecursionError) as exc:  # a 5 000-digit integer, or nesting deeper than Python's stack
         raise fail("E701", f"not a readable JSON document: {str(exc)[:120] or type(exc).__name__}") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
@@ -170,10 +168,7 @@ def _checked_value(where: str, spec, v) -> float:
 def read_params(path: str | os.PathLike, topo: Topology) -> ParamFile:
     """Read and validate a parameter file against `topo`."""
     where = str(path)
-
-    def fail(code: str, message: str, hint: str | None = None) -> ReflexError:
-        return _fail(where, code, message, hint)
-
+    fail = functools.partial(_fail, where)
     doc, params, extra = _read_doc(path)
     want_hash = structure_hash(resolve(topo))
     if doc.get("topology") != topo.name:
@@ -231,4 +226,3 @@ def carry_params(path: str | os.PathLike, topo: Topology) -> Carried:
     return Carried(values=values, extra=kept, source_topology=str(doc.get("topology")), carried=carried,
                    from_literals=tuple(n for n in table.names if n not in params),
                    dropped=tuple(n for n in params if n not in spec_of))
-
