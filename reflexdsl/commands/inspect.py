@@ -302,7 +302,7 @@ def _run_sensitivity(args, kernel, speed) -> int:
             if c is None:
                 hint = table.suggest(n)
                 raise UserError(f"--only: unknown parameter {n!r}",
-                                hint=f"did you mean {hint}?" if hint else "`reflexdsl params TOPOLOGY` lists them")
+                                hint=hint or "`reflexdsl params TOPOLOGY` lists them")
             resolved.append(c)
         names = resolved
     settings = SensitivitySettings(topology=args.topology, params=args.params, speed=float(speed), step=args.step,

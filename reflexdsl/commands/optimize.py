@@ -56,11 +56,34 @@ def register(subparsers) -> None:
                    help="the same perturbed episodes every generation (a deterministic objective)")
     p.add_argument("--perturbed-episode", type=float, help="length of the perturbed episodes, s (default --episode)")
     p.add_argument("--init", help="start from this parameter file instead of the topology's literals")
+    p.add_argument("--limit", action="append", default=[], metavar="NAME=LO:HI",
+                   help="search NAME only within [LO, HI], inside the topology's bounds (repeatable; e.g. "
+                        "st.iliopsoas.KL=0:1 to cap a residual pathway's gain); recorded in the parameter file")
     p.add_argument("--weights", help="JSON object overriding objective weights, e.g. '{\"grf\": 20}'")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint beside --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out parameter file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (for logs)")
     p.set_defaults(func=run)
+
+
+def _parse_limits(items: list[str]) -> dict[str, tuple[float, float]]:
+    """`NAME=LO:HI` strings as {NAME: (LO, HI)}; names are resolved against the topology later."""
+    limits: dict[str, tuple[float, float]] = {}
+    for item in items:
+        name, eq, rng = item.partition("=")
+        lo_text, colon, hi_text = rng.partition(":")
+        try:
+            lo, hi = float(lo_text), float(hi_text)
+            ok = bool(name.strip() and eq and colon and math.isfinite(lo) and math.isfinite(hi) and lo < hi)
+        except ValueError:
+            ok = False
+        if not ok:
+            raise UserError(f"--limit {item!r}: expected NAME=LO:HI with numbers LO < HI",
+                            hint="e.g. --limit st.iliopsoas.KL=0:1")
+        if name.strip() in limits:
+            raise UserError(f"--limit {name.strip()} is given twice")
+        limits[name.strip()] = (lo, hi)
+    return limits
 
 
 def run(args) -> int:
@@ -106,6 +129,7 @@ def run(args) -> int:
         "--perturbed-states": options.whole(0, 1000), "--slot-offset": options.real(0, 1),
         "--slot-ou-std": options.real(0, 1), "--slot-ou-tau": options.real(0, 100, lo_open=True),
         "--perturbed-episode": options.real(1, 600, lo_open=True)})
+    limits = _parse_limits(args.limit)
     weights = ObjectiveWeights()
     if args.weights:
         try:
@@ -122,7 +146,7 @@ def run(args) -> int:
                             popsize=args.popsize, workers=args.workers, backend=args.backend,
                             ray_address=args.ray_address, sigma=args.sigma, seed=args.seed,
                             duration_s=args.episode, n_initial_states=args.initial_states, init_params=args.init,
-                            resume=args.resume)
+                            resume=args.resume, limits=limits)
     config.settings.weights = weights
     config.settings.perturbed_states = args.perturbed_states
     config.settings.slot_offset = args.slot_offset

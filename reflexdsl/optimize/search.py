@@ -41,6 +41,7 @@ class OptimizeConfig:
     init_params: str | None = None  # start from this parameter file instead of the topology's literals
     resume: bool = False
     validate_s: float = 25.0  # the final check of the best candidates
+    limits: dict[str, tuple[float, float]] = field(default_factory=dict)  # canonical name -> narrowed search range
     settings: EpisodeSettings = field(default_factory=EpisodeSettings)
 
     @property
@@ -69,7 +70,34 @@ def _load_start(config: OptimizeConfig):
         offsets = dict(param_file.extra.get("init_offsets", {}))
         height = float(param_file.extra.get(PELVIS_HEIGHT, 0.0))
     space = SearchSpace.from_kernel(kernel, offsets, height)
+    _apply_limits(config, kernel, space)
     return text, topo, kernel, space
+
+
+def _apply_limits(config: OptimizeConfig, kernel, space: SearchSpace) -> None:
+    """Narrow the search range of named parameters (`--limit NAME=LO:HI`), inside the topology's own bounds.
+
+    Names are resolved to canonical names (and stored so); a start value outside the narrowed range is moved to
+    its nearest end, so the run starts from an admissible point.
+    """
+    table = kernel.plan.table
+    resolved: dict[str, tuple[float, float]] = {}
+    for name, (lo, hi) in config.limits.items():
+        canonical = table.canonical(name)
+        if canonical is None:
+            hint = table.suggest(name)
+            raise UserError(f"--limit: unknown parameter {name!r}",
+                            hint=hint or "`reflexdsl params TOPOLOGY` lists them")
+        i = space.names.index(canonical)
+        if space.std[i] == 0:
+            raise UserError(f"--limit {canonical}: the parameter is held fixed (its std is 0), nothing to narrow")
+        if not (space.lower[i] <= lo < hi <= space.upper[i]):
+            raise UserError(f"--limit {canonical}={lo:g}:{hi:g} is not a range inside the topology's bounds "
+                            f"[{space.lower[i]:g}, {space.upper[i]:g}]", hint="LO < HI, both within the bounds")
+        space.lower[i], space.upper[i] = lo, hi
+        space.x0[i] = min(max(space.x0[i], lo), hi)
+        resolved[canonical] = (float(lo), float(hi))
+    config.limits = resolved
 
 
 def optimize(config: OptimizeConfig, progress=True) -> dict:
@@ -205,6 +233,10 @@ def _read_checkpoint(config: OptimizeConfig, space: SearchSpace, fresh: dict) ->
     meta, arrays = ckpt.read(path)
     if meta["space_names"] != space.names:
         raise UserError(f"{path} belongs to another topology or search space", exit_code=1)
+    stored_limits = {k: tuple(v) for k, v in (meta["config"].get("limits") or {}).items()}
+    if stored_limits != config.limits:
+        raise UserError(f"{path} was written with --limit {_limits_text(stored_limits)}, not "
+                        f"{_limits_text(config.limits)}", hint="resume with the options of the first run", exit_code=2)
     if not (np.allclose(arrays["space_x0"], space.x0) and np.allclose(arrays["space_std"], space.std)):
         raise UserError(f"{path} started from other initial values", hint="resume with the same --init", exit_code=1)
     for key in ("seed", "sigma", "popsize"):
@@ -216,6 +248,10 @@ def _read_checkpoint(config: OptimizeConfig, space: SearchSpace, fresh: dict) ->
     return {**fresh, "generation": meta["generation"], "best_x": arrays["best_x"], "best": meta["best"],
             "history": meta["history"], "wall_s": meta["wall_s"], "space_x0": arrays["space_x0"],
             "space_std": arrays["space_std"], "asks": list(arrays["asks"]), "told": list(arrays["costs"])}
+
+
+def _limits_text(limits: dict[str, tuple[float, float]]) -> str:
+    return " ".join(f"{k}={lo:g}:{hi:g}" for k, (lo, hi) in limits.items()) or "(none)"
 
 
 def _write_log(path: Path, history: list[dict]) -> None:
@@ -242,6 +278,7 @@ def _write_result(config, topo, kernel, space: SearchSpace, state: dict, validat
             "wall_time_s": round(state["wall_s"], 1), "best_cost": best.get("cost"),
             "cost_terms": best.get("terms"), "objective_weights": config.settings.weights.as_dict(),
             "start": config.init_params or "topology literals", "backend": config.backend,
+            "limits": {k: list(v) for k, v in config.limits.items()},
             "workers": config.workers, "validated": validated,
         },
     }

@@ -77,6 +77,25 @@ def test_optimize_writes_a_valid_parameter_file_and_resumes(tmp_path, capsys):
     assert len((tmp_path / "rs2.log.csv").read_text().splitlines()) == 4
 
 
+def test_limit_narrows_the_search_and_is_recorded_and_checked_on_resume(tmp_path, capsys):
+    out = tmp_path / "lim.params.json"
+    start = reflexdsl.read_params(HYFYDY, reflexdsl.load(TOPOLOGY)).values["st.iliopsoas.KL"]
+    assert start > 0.5  # the start lies outside the narrowed range: it is moved to the range's end
+    assert main(["optimize", TOPOLOGY, "--speed", "1.2", "--out", str(out), "--init", HYFYDY,
+                 "--limit", "st.iliopsoas.KL=0:0.5", *TINY]) == 0
+    param_file = reflexdsl.read_params(out, reflexdsl.load(TOPOLOGY))
+    assert 0.0 <= param_file.values["st.iliopsoas.KL"] <= 0.5
+    assert param_file.extra["optimization"]["limits"] == {"st.iliopsoas.KL": [0.0, 0.5]}
+    capsys.readouterr()
+    # resuming with another --limit is refused with both ranges named; the run's files stay as they were
+    before = out.read_bytes()
+    assert main(["optimize", TOPOLOGY, "--speed", "1.2", "--out", str(out), "--init", HYFYDY, "--resume",
+                 "--limit", "st.iliopsoas.KL=0:0.6", *[a if a != "2" else "3" for a in TINY]]) == 2
+    err = capsys.readouterr().err
+    assert "st.iliopsoas.KL=0:0.5" in err and "st.iliopsoas.KL=0:0.6" in err
+    assert out.read_bytes() == before
+
+
 def test_existing_checkpoint_needs_resume(tmp_path, capsys):
     out = tmp_path / "a.params.json"
     assert main(["optimize", TOPOLOGY, "--speed", "1.2", "--out", str(out), *TINY]) == 0
@@ -103,6 +122,18 @@ def test_corrupt_checkpoint_is_reported(tmp_path, capsys):
     (["optimize", TOPOLOGY, "--speed", "1.2", "--out", "x.params.json", "--generations", "0"], 2, "--generations"),
     (["optimize", TOPOLOGY, "--speed", "1.2", "--out", "x.params.json", "--init", "nope.json"], 1, "no such"),
     (["optimize", TOPOLOGY, "--speed", "1.2", "--out", "x.params.json", "--resume"], 1, "no checkpoint"),
+    (["optimize", TOPOLOGY, "--speed", "1.2", "--out", "x.params.json", "--limit", "st.iliopsoas.KL"], 2,
+     "expected NAME=LO:HI"),
+    (["optimize", TOPOLOGY, "--speed", "1.2", "--out", "x.params.json", "--limit", "st.iliopsoas.KL=1:0"], 2,
+     "expected NAME=LO:HI"),
+    (["optimize", TOPOLOGY, "--speed", "1.2", "--out", "x.params.json", "--limit", "st.iliopsoas.KL=a:1"], 2,
+     "expected NAME=LO:HI"),
+    (["optimize", TOPOLOGY, "--speed", "1.2", "--out", "x.params.json", "--limit", "st.iliopsoas.KL=0:1",
+      "--limit", "st.iliopsoas.KL=0:2"], 2, "given twice"),
+    (["optimize", TOPOLOGY, "--speed", "1.2", "--out", "x.params.json", "--limit", "st.iliopsoas.KX=0:1"], 2,
+     "did you mean `st.iliopsoas.KL`?"),
+    (["optimize", TOPOLOGY, "--speed", "1.2", "--out", "x.params.json", "--limit", "st.iliopsoas.KL=0:9"], 2,
+     "inside the topology's bounds [0, 4]"),
 ])
 def test_bad_inputs(tmp_path, capsys, monkeypatch, args, code, message):
     monkeypatch.chdir(tmp_path)
