@@ -22,8 +22,9 @@ import numpy as np
 from reflexdsl.lang.backend.activity import TermTrace, active_share, slot_terms
 
 SILENT_SHARE = 0.0  # a term active in no step of its group is silent
-SLOT_MIN_SHARE = 0.2
-KIND_ORDER = ("const", "length", "velocity", "force", "kp", "kd")  # a slot whose terms are active less than this share of group time is flagged
+SLOT_MIN_SHARE = 0.2  # a slot whose terms are active less than this share of group time is flagged
+AUTHORITY_AMPLITUDE = 0.5  # the slot action of the authority column, the readiness probes' "live" amplitude
+KIND_ORDER = ("const", "length", "velocity", "force", "kp", "kd")
 
 
 @dataclass
@@ -52,6 +53,7 @@ class SlotActivity:
     weak: bool  # active, but less than SLOT_MIN_SHARE of its group's time
     reaching_share: float
     clamped: bool  # active often enough, but its target clamped at an output bound all but < SLOT_MIN_SHARE
+    authority: float | None  # mean |Δ stimulation| of its muscles at a = ±AUTHORITY_AMPLITUDE, open loop
 
 
 def term_activity(plan, trace: TermTrace) -> list[TermActivity]:
@@ -87,14 +89,18 @@ def term_activity(plan, trace: TermTrace) -> list[TermActivity]:
     return rows
 
 
-def slot_activity(plan, trace: TermTrace) -> list[SlotActivity]:
+def slot_activity(plan, trace: TermTrace, authority: list[float] | None = None) -> list[SlotActivity]:
+    """One row per residual slot; `authority` from `activity.slot_authority` (None: not computed)."""
     out = []
-    for name, param, cols in zip(plan.residual_names, plan.residual_params, slot_terms(plan), strict=True):
+    authority = authority if authority is not None else [None] * len(plan.residual_names)
+    for name, param, cols, moves in zip(plan.residual_names, plan.residual_params, slot_terms(plan), authority,
+                                        strict=True):
         share = active_share(trace, cols)
         reaching = active_share(trace, cols, reaching=True)
         out.append(SlotActivity(slot=name, param=param, active_share=share, terms=len(cols),
                                 silent=share <= SILENT_SHARE, weak=SILENT_SHARE < share < SLOT_MIN_SHARE,
-                                reaching_share=reaching, clamped=share >= SLOT_MIN_SHARE and reaching < SLOT_MIN_SHARE))
+                                reaching_share=reaching, clamped=share >= SLOT_MIN_SHARE and reaching < SLOT_MIN_SHARE,
+                                authority=moves))
     return out
 
 
@@ -125,12 +131,15 @@ def markdown(terms: list[TermActivity], slots: list[SlotActivity], title: str) -
                      f"{flag} |")
     if slots:
         lines += ["", "## Residual slots", "",
-                  "*reaching*: active while the target's stimulation is inside the output range (not clamped).", "",
-                  "| slot | parameter | terms | active | reaching | |", "|---|---|---:|---:|---:|---|"]
+                  "*reaching*: active while the target's stimulation is inside the output range (not clamped). "
+                  f"*authority*: mean |Δ stimulation| of the slot's muscles over its group's time when a = "
+                  f"±{AUTHORITY_AMPLITUDE} on it, the recorded inputs replayed (open loop).", "",
+                  "| slot | parameter | terms | active | reaching | authority | |", "|---|---|---:|---:|---:|---:|---|"]
         for s in slots:
             flag = ("**silent**" if s.silent else "**weak**" if s.weak else "**clamped**" if s.clamped else "")
+            moves = "" if s.authority is None else f"{s.authority:.3f}"
             lines.append(f"| {s.slot} | `{s.param}` | {s.terms} | {100 * s.active_share:.1f} % | "
-                         f"{100 * s.reaching_share:.1f} % | {flag} |")
+                         f"{100 * s.reaching_share:.1f} % | {moves} | {flag} |")
     return "\n".join(lines) + "\n"
 
 

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 import reflexdsl
 from reflexdsl.analysis.pathways import slot_activity, term_activity, warnings
 from reflexdsl.envs.walker import InitialState, Walker
-from reflexdsl.lang.backend.activity import active_share, sensor_rows, slot_terms, trace_terms
+from reflexdsl.lang.backend.activity import active_share, sensor_rows, slot_authority, slot_terms, trace_terms
 
 RS2 = "topologies/h0918_rs2.reflex"
 GH2010 = "topologies/h0918_gh2010.reflex"
@@ -73,6 +73,29 @@ def test_a_reaching_term_is_active_and_its_muscle_inside_the_output_range(path, 
         assert np.all((u[trace.reaches[:, k]] > low) & (u[trace.reaches[:, k]] < high))
         clamped = trace.active[:, k] & ((u <= low) | (u >= high))
         assert not np.any(trace.reaches[clamped, k])
+
+
+@pytest.mark.parametrize("path", [RS2, "topologies/h0918_rs2_signed.reflex"])
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), amplitude=st.sampled_from([0.2, 0.5]))
+def test_slot_authority_is_the_kernel_stimulation_moved_by_the_slot(path, seed, amplitude):
+    """Oracle: the kernel stepped through the record again with the slot's action shifted by ±amplitude."""
+    kernel = reflexdsl.compile(reflexdsl.load(path))
+    rng = np.random.default_rng(seed)
+    sensors, phases, residual = _random_record(kernel, 60, rng)
+    rows = sensor_rows(kernel.plan, sensors)
+    got = slot_authority(kernel.plan, kernel.params, rows, phases, residual, amplitude)
+    base = _kernel_outputs(kernel, sensors, phases, residual)
+    trace = trace_terms(kernel.plan, kernel.params, rows, phases, residual)
+    for s, cols in enumerate(slot_terms(kernel.plan)):
+        targets = [kernel.plan.terms[k].target for k in cols]
+        moved = []
+        for sign in (1, -1):
+            shifted = residual.copy()
+            shifted[:, s] += sign * amplitude
+            du = np.abs(_kernel_outputs(kernel, sensors, phases, shifted) - base)
+            moved.append(du[:, targets][trace.in_group[:, cols]].mean())
+        assert got[s] == pytest.approx(np.mean(moved), abs=1e-12)
 
 
 def test_a_signed_slot_under_the_output_floor_is_clamped():

@@ -10,7 +10,8 @@ with g the clip at 0 for clipped terms, gain and threshold scaled by p0·(1 + λ
 names them, and a window leaving the term out while its DOF is outside the window and moving further out.
 Summed per target muscle and clamped to the output range it reproduces the kernel's stimulation (tested).
 
-Used by `reflexdsl inspect` (which pathways carry stimulation) and by the optimizer's slot-activity term.
+Used by `reflexdsl inspect` (which pathways carry stimulation, and how far each residual slot can move it) and by
+the optimizer's slot-activity term.
 """
 
 from __future__ import annotations
@@ -145,3 +146,36 @@ def active_share(trace: TermTrace, columns: list[int], *, reaching: bool = False
     in_group = trace.in_group[:, columns].sum()
     mask = trace.reaches if reaching else trace.active
     return float(mask[:, columns].sum() / in_group) if in_group else 0.0
+
+
+def slot_authority(plan: KernelPlan, params: np.ndarray, rows: np.ndarray, phases: np.ndarray,
+                   residual: np.ndarray | None = None, amplitude: float = 0.5) -> list[float]:
+    """For each residual slot, how far `amplitude` on it moves its muscles' stimulation, open loop.
+
+    The record is replayed with the slot's action shifted by +amplitude and by −amplitude (the other slots as
+    recorded); the result is the mean |Δ stimulation| of the slot's target muscles over its terms' group time,
+    the two signs averaged. Output clamping counts: a slot whose muscle sits at a bound moves it little.
+    """
+    n_slots = len(plan.residual_names)
+    steps = rows.shape[0]
+    if not n_slots:
+        return []
+    recorded = np.zeros((steps, n_slots)) if residual is None else np.asarray(residual, dtype=float).reshape(
+        steps, n_slots)
+    base = trace_terms(plan, params, rows, phases, recorded)
+    u0 = base.stimulation(plan)
+    out = []
+    for s, cols in enumerate(slot_terms(plan)):
+        targets = np.array([plan.terms[k].target for k in cols], dtype=np.intp)
+        in_group = base.in_group[:, cols]
+        if not cols or not in_group.any():
+            out.append(0.0)
+            continue
+        moved = []
+        for sign in (1.0, -1.0):
+            shifted = recorded.copy()
+            shifted[:, s] += sign * amplitude
+            du = np.abs(trace_terms(plan, params, rows, phases, shifted).stimulation(plan) - u0)
+            moved.append(float(du[:, targets][in_group].mean()))
+        out.append(float(np.mean(moved)))
+    return out
