@@ -19,11 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from reflexdsl.lang.backend.activity import TermTrace, active_share, slot_terms
+from reflexdsl.lang.backend.activity import AUTHORITY_AMPLITUDE, TermTrace, active_share, slot_terms
 
 SILENT_SHARE = 0.0  # a term active in no step of its group is silent
 SLOT_MIN_SHARE = 0.2  # a slot whose terms are active less than this share of group time is flagged
-AUTHORITY_AMPLITUDE = 0.5  # the slot action of the authority column, the readiness probes' "live" amplitude
 KIND_ORDER = ("const", "length", "velocity", "force", "kp", "kd")
 
 

@@ -216,7 +216,6 @@ def _read_inputs(path: str, kernel):
 
 def _report_activity(args, kernel, inputs: dict, meta: dict) -> int:
     from reflexdsl.analysis.pathways import (
-        AUTHORITY_AMPLITUDE,
         as_json,
         heat_map,
         markdown,
@@ -224,7 +223,7 @@ def _report_activity(args, kernel, inputs: dict, meta: dict) -> int:
         term_activity,
         warnings,
     )
-    from reflexdsl.lang.backend.activity import sensor_rows, slot_authority, trace_terms
+    from reflexdsl.lang.backend.activity import AUTHORITY_AMPLITUDE, sensor_rows, slot_authority, trace_terms
 
     plan = kernel.plan
     try:

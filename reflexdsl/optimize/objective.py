@@ -16,7 +16,14 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from reflexdsl.lang.backend.activity import active_share, sensor_rows, slot_terms, trace_terms
+from reflexdsl.lang.backend.activity import (
+    AUTHORITY_AMPLITUDE,
+    active_share,
+    sensor_rows,
+    slot_authority,
+    slot_terms,
+    trace_terms,
+)
 
 INIT_OFFSET_COORDINATES = ("pelvis_tilt", "hip_flexion_r", "knee_angle_r", "ankle_angle_r",
                            "hip_flexion_l", "knee_angle_l", "ankle_angle_l")
@@ -40,6 +47,12 @@ class ObjectiveWeights:
     slot_min_share: float = 0.2  # a slot's terms should be active in at least this share of their group's time
     slot_reach: float = 0.0  # × Σ_slots [slot_min_share − reaching share]_+: active with the target not clamped at
     # an output bound (off by default; a signed term can sit active under the 0.01 floor and move nothing)
+    slot_authority: float = 0.0  # × Σ_slots [authority − slot_authority_max]_+ (off by default): how far a = ±0.5
+    slot_authority_max: float = 0.1  # on the slot moves its muscles' stimulation, open loop (reflexdsl inspect)
+
+    @property
+    def scores_slots(self) -> bool:
+        return self.slot_activity > 0 or self.slot_reach > 0 or self.slot_authority > 0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -239,7 +252,7 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
         for e, a in enumerate(actions):
             if a is not None:
                 residual_steps[:len(a), e] = a
-    score_slots = (w.slot_activity > 0 or w.slot_reach > 0) and n_slots > 0
+    score_slots = w.scores_slots and n_slots > 0
     record = keep_inputs or score_slots
     if record:
         sensors = {key: np.zeros((max_steps, n_jobs, value[0].size)) for key, value in walkers.sensors.items()}
@@ -324,12 +337,7 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
             inputs = {"sensors": {key: v[:k, e] for key, v in sensors.items()},
                       "phases": phases[:k, e], "residual": None if actions[e] is None else actions[e][:k]}
         if score_slots:
-            active, reaching = slot_silence(kernel, job.params, inputs["sensors"], inputs["phases"],
-                                            inputs["residual"], w.slot_min_share)
-            if w.slot_activity > 0:
-                terms["slot_activity"] = w.slot_activity * active
-            if w.slot_reach > 0:
-                terms["slot_reach"] = w.slot_reach * reaching
+            terms.update(slot_costs(kernel, job.params, inputs, w))
         if not all(math.isfinite(v) for v in terms.values()):
             terms = {k: (v if math.isfinite(v) else 1e3) for k, v in terms.items()}
         result = {"cost": float(sum(terms.values())), "terms": terms, "time": t_end, "survived": survived,
@@ -351,15 +359,28 @@ def run_episode(walkers, init, settings: EpisodeSettings, perturbation: SlotPert
                         keep_inputs)[0]
 
 
-def slot_silence(kernel, params, sensors, phases, actions, min_share: float) -> tuple[float, float]:
-    """Σ over slots of how far the share of group time in which the slot's terms are active falls short of
-    `min_share` (0 when every slot is alive), and the same for the reaching share (active with the target's
-    stimulation inside the output range), for one env's recorded inputs and parameter vector."""
+def slot_costs(kernel, params, inputs: dict, w: ObjectiveWeights) -> dict[str, float]:
+    """The weighted slot terms of one episode from its recorded inputs (sensors, phases, residual) and
+    parameter vector: `slot_activity` and `slot_reach`, Σ over slots of how far the slot's active (reaching)
+    share of its group's time falls short of `slot_min_share`; `slot_authority`, Σ over slots of how far its
+    authority (`activity.slot_authority` at a = ±0.5) exceeds `slot_authority_max`. Only the terms whose
+    weight is on are computed and returned."""
     plan = kernel.plan
-    trace = trace_terms(plan, params, sensor_rows(plan, sensors), phases, actions)
-    columns = slot_terms(plan)
-    return (float(sum(max(0.0, min_share - active_share(trace, cols)) for cols in columns)),
-            float(sum(max(0.0, min_share - active_share(trace, cols, reaching=True)) for cols in columns)))
+    rows = sensor_rows(plan, inputs["sensors"])
+    out: dict[str, float] = {}
+    if w.slot_activity > 0 or w.slot_reach > 0:
+        trace = trace_terms(plan, params, rows, inputs["phases"], inputs["residual"])
+        columns = slot_terms(plan)
+        if w.slot_activity > 0:
+            out["slot_activity"] = w.slot_activity * float(sum(
+                max(0.0, w.slot_min_share - active_share(trace, cols)) for cols in columns))
+        if w.slot_reach > 0:
+            out["slot_reach"] = w.slot_reach * float(sum(
+                max(0.0, w.slot_min_share - active_share(trace, cols, reaching=True)) for cols in columns))
+    if w.slot_authority > 0:
+        moves = slot_authority(plan, params, rows, inputs["phases"], inputs["residual"], AUTHORITY_AMPLITUDE)
+        out["slot_authority"] = w.slot_authority * float(sum(max(0.0, m - w.slot_authority_max) for m in moves))
+    return out
 
 
 DEFAULT_BATCH_ENVS = 32  # walkers per BatchWalker call in a worker (docs/PERFORMANCE.md, "Batched walker")

@@ -16,11 +16,7 @@ from reflexdsl.optimize.objective import (
     initial_states,
     perturbed_episodes,
 )
-from reflexdsl.optimize.objective import slot_silence as _slot_silence
-
-
-def slot_silence(kernel, sensors, phases, actions, min_share: float) -> tuple[float, float]:
-    return _slot_silence(kernel, kernel.params, sensors, phases, actions, min_share)
+from reflexdsl.optimize.objective import slot_costs
 
 
 def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPerturbation | None = None,
@@ -38,7 +34,7 @@ def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPertu
     n_slots = len(kernel.residual_names)
     actions = (perturbation.actions(n_steps, n_slots, walker.control_dt, settings.slot_ou_tau_s)
                if perturbation is not None else None)
-    record = keep_inputs or ((w.slot_activity > 0 or w.slot_reach > 0) and n_slots > 0)
+    record = keep_inputs or (w.scores_slots and n_slots > 0)
     if record:
         sensors = {key: np.zeros((n_steps, value.size)) for key, value in walker.sensors.items()}
         phases = np.zeros((n_steps, 2), dtype=np.intp)
@@ -101,13 +97,8 @@ def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPertu
     if record:
         inputs = {"sensors": {k: v[:steps] for k, v in sensors.items()}, "phases": phases[:steps],
                   "residual": None if actions is None else actions[:steps]}
-    if (w.slot_activity > 0 or w.slot_reach > 0) and n_slots > 0:
-        active, reaching = slot_silence(kernel, inputs["sensors"], inputs["phases"], inputs["residual"],
-                                        w.slot_min_share)
-        if w.slot_activity > 0:
-            terms["slot_activity"] = w.slot_activity * active
-        if w.slot_reach > 0:
-            terms["slot_reach"] = w.slot_reach * reaching
+    if w.scores_slots and n_slots > 0:
+        terms.update(slot_costs(kernel, kernel.params, inputs, w))
     if not all(math.isfinite(v) for v in terms.values()):
         terms = {k: (v if math.isfinite(v) else 1e3) for k, v in terms.items()}
     out = {"cost": float(sum(terms.values())), "terms": terms, "time": t_end, "survived": bool(survived),

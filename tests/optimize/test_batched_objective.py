@@ -38,7 +38,8 @@ def setup():
 
 
 def _settings(**kw):
-    weights = ObjectiveWeights(slot_activity=kw.pop("slot_activity", 0.0), slot_reach=kw.pop("slot_reach", 0.0))
+    weights = ObjectiveWeights(slot_activity=kw.pop("slot_activity", 0.0), slot_reach=kw.pop("slot_reach", 0.0),
+                               slot_authority=kw.pop("slot_authority", 0.0))
     base = dict(target_speed=1.2, duration_s=3.0, n_initial_states=2, weights=weights)
     base.update(kw)
     return EpisodeSettings(**base)
@@ -55,7 +56,7 @@ def _candidates(space, literals, n, seed=0):
 @pytest.mark.parametrize("settings_kw", [
     {},
     {"perturbed_states": 2, "slot_ou_std": 0.3, "slot_offset": 0.2, "perturbed_duration_s": 2.5,
-     "slot_activity": 10.0, "slot_reach": 5.0},
+     "slot_activity": 10.0, "slot_reach": 5.0, "slot_authority": 3.0},
     {"perturbed_states": 1, "slot_offset": 0.5, "perturbation_design": "every-slot"},
 ])
 def test_batched_scores_equal_the_one_walker_objective(setup, settings_kw):

@@ -121,6 +121,32 @@ def test_slot_reach_term_sees_a_slot_clamped_under_the_output_floor(candidate):
     assert Evaluator(signed, "signed", settings, space.names)(x)["terms"]["slot_reach"] < 2.0
 
 
+def test_slot_authority_term_charges_what_a2_moves_beyond_the_cap(candidate):
+    """On v1 a2 moves the stance iliopsoas by ~0.4 at a = ±0.5 (docs/RESULTS.md); the term is the excess over
+    `slot_authority_max`, the authorities recomputed from the episode's recorded inputs, and a lower gain and
+    threshold (KL·L0 smaller) cost less."""
+    from reflexdsl.lang.backend.activity import sensor_rows, slot_authority
+    from reflexdsl.optimize.objective import initial_states, run_episode
+
+    text, space = candidate
+    weights = ObjectiveWeights(slot_authority=10.0, slot_authority_max=0.1)
+    settings = EpisodeSettings(target_speed=1.2, duration_s=3.0, n_initial_states=1, weights=weights)
+    evaluator = Evaluator(text, "rs2", settings, space.names)
+    result = evaluator(space.x0)
+    params, offsets, height = space.split(space.x0)
+    episode = run_episode(evaluator.walkers, initial_states(settings, offsets, height)[0], settings,
+                          keep_inputs=True, params=params)
+    inputs = episode["inputs"]
+    plan = evaluator.kernel.plan
+    moves = slot_authority(plan, params, sensor_rows(plan, inputs["sensors"]), inputs["phases"])
+    assert moves[1] > 0.3 and max(moves[0], moves[2], moves[3]) < 0.1  # a2 alone exceeds the cap
+    assert result["terms"]["slot_authority"] == pytest.approx(10.0 * sum(max(0.0, m - 0.1) for m in moves))
+    x = space.x0.copy()
+    x[space.names.index("st.iliopsoas.KL")] = 1.0
+    x[space.names.index("st.iliopsoas.L0")] = 0.3
+    assert evaluator(x)["terms"]["slot_authority"] < 0.5 * result["terms"]["slot_authority"]
+
+
 @pytest.mark.parametrize(("argv", "message"), [
     (["--perturbed-states", "2"], "needs a perturbation"),
     (["--slot-offset", "2"], "--slot-offset must be a number in [0, 1]"),

@@ -23,6 +23,8 @@ import numpy as np
 
 from reflexdsl.lang.backend.plan import KernelPlan
 
+AUTHORITY_AMPLITUDE = 0.5  # the slot action of `slot_authority` by default (the readiness probes' "live" amplitude)
+
 
 @dataclass
 class TermTrace:
@@ -149,7 +151,7 @@ def active_share(trace: TermTrace, columns: list[int], *, reaching: bool = False
 
 
 def slot_authority(plan: KernelPlan, params: np.ndarray, rows: np.ndarray, phases: np.ndarray,
-                   residual: np.ndarray | None = None, amplitude: float = 0.5) -> list[float]:
+                   residual: np.ndarray | None = None, amplitude: float = AUTHORITY_AMPLITUDE) -> list[float]:
     """For each residual slot, how far `amplitude` on it moves its muscles' stimulation, open loop.
 
     The record is replayed with the slot's action shifted by +amplitude and by −amplitude (the other slots as
