@@ -70,19 +70,18 @@ def _load_start(config: OptimizeConfig):
         offsets = dict(param_file.extra.get("init_offsets", {}))
         height = float(param_file.extra.get(PELVIS_HEIGHT, 0.0))
     space = SearchSpace.from_kernel(kernel, offsets, height)
-    _apply_limits(config, kernel, space)
+    config.limits = _apply_limits(config.limits, kernel, space)
     return text, topo, kernel, space
 
 
-def _apply_limits(config: OptimizeConfig, kernel, space: SearchSpace) -> None:
-    """Narrow the search range of named parameters (`--limit NAME=LO:HI`), inside the topology's own bounds.
-
-    Names are resolved to canonical names (and stored so); a start value outside the narrowed range is moved to
-    its nearest end, so the run starts from an admissible point.
-    """
+def _apply_limits(limits: dict[str, tuple[float, float]], kernel,
+                  space: SearchSpace) -> dict[str, tuple[float, float]]:
+    """Narrow the search range of named parameters (`--limit NAME=LO:HI`) in `space`, inside the topology's own
+    bounds, and return the limits by canonical name. A start value outside its narrowed range is moved to the
+    nearest end, so the run starts from an admissible point."""
     table = kernel.plan.table
     resolved: dict[str, tuple[float, float]] = {}
-    for name, (lo, hi) in config.limits.items():
+    for name, (lo, hi) in limits.items():
         canonical = table.canonical(name)
         if canonical is None:
             hint = table.suggest(name)
@@ -97,7 +96,7 @@ def _apply_limits(config: OptimizeConfig, kernel, space: SearchSpace) -> None:
         space.lower[i], space.upper[i] = lo, hi
         space.x0[i] = min(max(space.x0[i], lo), hi)
         resolved[canonical] = (float(lo), float(hi))
-    config.limits = resolved
+    return resolved
 
 
 def optimize(config: OptimizeConfig, progress=True) -> dict:

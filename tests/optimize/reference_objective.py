@@ -15,8 +15,8 @@ from reflexdsl.optimize.objective import (
     _score,
     initial_states,
     perturbed_episodes,
+    slot_costs,
 )
-from reflexdsl.optimize.objective import slot_costs
 
 
 def run_episode(walker, init, settings: EpisodeSettings, perturbation: SlotPerturbation | None = None,
