@@ -32,6 +32,10 @@ def test_activity_table_figure_and_warnings(recording, capsys):
     assert payload["meta"]["speed_target"] == 1.2 and payload["meta"]["walked_s"] == pytest.approx(3.0)
     table = (report / "pathways.md").read_text()
     assert "| sw | hamstrings | hamstrings | length | `sw.hamstrings.KL` | a1 | 0.0 % |" in table
+    # authority: the silent a1 moves nothing; a2, the threshold slot on an always-active term, moves the most
+    assert slots["a1"]["authority"] == 0.0
+    assert slots["a2"]["authority"] > 5 * max(slots[s]["authority"] for s in ("a1", "a3", "a4"))
+    assert "| slot | parameter | terms | active | reaching | authority | |" in table
 
 
 def test_a_recording_replays_to_the_same_table(recording, capsys):
