@@ -71,18 +71,19 @@ def _parse_limits(items: list[str]) -> dict[str, tuple[float, float]]:
     limits: dict[str, tuple[float, float]] = {}
     for item in items:
         name, eq, rng = item.partition("=")
+        name = name.strip()
         lo_text, colon, hi_text = rng.partition(":")
         try:
             lo, hi = float(lo_text), float(hi_text)
-            ok = bool(name.strip() and eq and colon and math.isfinite(lo) and math.isfinite(hi) and lo < hi)
+            ok = bool(name and eq and colon and math.isfinite(lo) and math.isfinite(hi) and lo < hi)
         except ValueError:
             ok = False
         if not ok:
             raise UserError(f"--limit {item!r}: expected NAME=LO:HI with numbers LO < HI",
                             hint="e.g. --limit st.iliopsoas.KL=0:1")
-        if name.strip() in limits:
-            raise UserError(f"--limit {name.strip()} is given twice")
-        limits[name.strip()] = (lo, hi)
+        if name in limits:
+            raise UserError(f"--limit {name} is given twice")
+        limits[name] = (lo, hi)
     return limits
 
 

@@ -88,8 +88,6 @@ def _apply_limits(limits: dict[str, tuple[float, float]], kernel,
             raise UserError(f"--limit: unknown parameter {name!r}",
                             hint=hint or "`reflexdsl params TOPOLOGY` lists them")
         i = space.names.index(canonical)
-        if space.std[i] == 0:
-            raise UserError(f"--limit {canonical}: the parameter is held fixed (its std is 0), nothing to narrow")
         if not (space.lower[i] <= lo < hi <= space.upper[i]):
             raise UserError(f"--limit {canonical}={lo:g}:{hi:g} is not a range inside the topology's bounds "
                             f"[{space.lower[i]:g}, {space.upper[i]:g}]", hint="LO < HI, both within the bounds")

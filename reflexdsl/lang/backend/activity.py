@@ -168,11 +168,11 @@ def slot_authority(plan: KernelPlan, params: np.ndarray, rows: np.ndarray, phase
     u0 = base.stimulation(plan)
     out = []
     for s, cols in enumerate(slot_terms(plan)):
-        targets = np.array([plan.terms[k].target for k in cols], dtype=np.intp)
         in_group = base.in_group[:, cols]
-        if not cols or not in_group.any():
+        if not in_group.any():  # no terms, or never in their group
             out.append(0.0)
             continue
+        targets = np.array([plan.terms[k].target for k in cols], dtype=np.intp)
         moved = []
         for sign in (1.0, -1.0):
             shifted = recorded.copy()
