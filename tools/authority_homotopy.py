@@ -4,7 +4,8 @@
         docs/results/inspect_rs2/pathways_speed1.2/pathways.json --factor 0.3 --out start.params.json
 
 A slot on a length term's threshold L0 moves the target by KL·λ·L0·a wherever the term is active. With l̄ the
-mean length while it is active (l̄ = L0 + mean / KL, the mean contribution of `reflexdsl inspect --json`), the
+mean length while it is active (l̄ = L0 + mean / (KL · active share): `reflexdsl inspect --json` gives the mean
+contribution over the group's time, zero while a clipped term is inactive), the
 gain scaled by c and the threshold moved to l̄ − (l̄ − L0) / c keep the mean contribution KL·(l̄ − L0) and scale
 the length sensitivity by c, so KL·L0 (and with it the slot's authority) falls. CMA-ES from the original file
 does not take that step by itself (a move of tens of literal stds in L0). Behind docs/NOTES-2026.md
@@ -42,7 +43,9 @@ def main() -> int:
     gain = threshold[:-len("L0")] + "KL"
     term = next(t for t in report["terms"] if t["gain"] == gain and t["kind"] == "length")
     kl, l0 = param_file.values[gain], param_file.values[threshold]
-    mean_length = l0 + term["mean"] / kl
+    if not (kl > 0 and term["active_share"] > 0):
+        sys.exit(f"{gain}: the term is switched off (gain {kl:g}, active {term['active_share']:.0%}); nothing to keep")
+    mean_length = l0 + term["mean"] / (kl * term["active_share"])
     values = dict(param_file.values)
     values[gain] = args.factor * kl
     values[threshold] = mean_length - (mean_length - l0) / args.factor

@@ -223,7 +223,7 @@ def _report_activity(args, kernel, inputs: dict, meta: dict) -> int:
         term_activity,
         warnings,
     )
-    from reflexdsl.lang.backend.activity import AUTHORITY_AMPLITUDE, sensor_rows, slot_authority, trace_terms
+    from reflexdsl.lang.backend.activity import sensor_rows, slot_authority, trace_terms
 
     plan = kernel.plan
     try:
@@ -232,7 +232,7 @@ def _report_activity(args, kernel, inputs: dict, meta: dict) -> int:
         raise UserError(f"the recording does not fit the topology: {exc}", exit_code=1) from None
     trace = trace_terms(plan, kernel.params, rows, inputs["phases"], inputs["residual"])
     terms = term_activity(plan, trace)
-    authority = slot_authority(plan, kernel.params, rows, inputs["phases"], inputs["residual"], AUTHORITY_AMPLITUDE)
+    authority = slot_authority(plan, kernel.params, rows, inputs["phases"], inputs["residual"], base=trace)
     slots = slot_activity(plan, trace, authority)
     name = Path(args.topology).stem
     title = f"{name}" + (f", {Path(args.params).name}" if args.params else "") + (

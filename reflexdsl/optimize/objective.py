@@ -16,14 +16,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from reflexdsl.lang.backend.activity import (
-    AUTHORITY_AMPLITUDE,
-    active_share,
-    sensor_rows,
-    slot_authority,
-    slot_terms,
-    trace_terms,
-)
+from reflexdsl.lang.backend.activity import active_share, sensor_rows, slot_authority, slot_terms, trace_terms
 
 INIT_OFFSET_COORDINATES = ("pelvis_tilt", "hip_flexion_r", "knee_angle_r", "ankle_angle_r",
                            "hip_flexion_l", "knee_angle_l", "ankle_angle_l")
@@ -367,18 +360,17 @@ def slot_costs(kernel, params, inputs: dict, w: ObjectiveWeights) -> dict[str, f
     weight is on are computed and returned."""
     plan = kernel.plan
     rows = sensor_rows(plan, inputs["sensors"])
+    trace = trace_terms(plan, params, rows, inputs["phases"], inputs["residual"])  # shared by every slot term
+    columns = slot_terms(plan)
     out: dict[str, float] = {}
-    if w.slot_activity > 0 or w.slot_reach > 0:
-        trace = trace_terms(plan, params, rows, inputs["phases"], inputs["residual"])
-        columns = slot_terms(plan)
-        if w.slot_activity > 0:
-            out["slot_activity"] = w.slot_activity * float(sum(
-                max(0.0, w.slot_min_share - active_share(trace, cols)) for cols in columns))
-        if w.slot_reach > 0:
-            out["slot_reach"] = w.slot_reach * float(sum(
-                max(0.0, w.slot_min_share - active_share(trace, cols, reaching=True)) for cols in columns))
+    if w.slot_activity > 0:
+        out["slot_activity"] = w.slot_activity * float(sum(
+            max(0.0, w.slot_min_share - active_share(trace, cols)) for cols in columns))
+    if w.slot_reach > 0:
+        out["slot_reach"] = w.slot_reach * float(sum(
+            max(0.0, w.slot_min_share - active_share(trace, cols, reaching=True)) for cols in columns))
     if w.slot_authority > 0:
-        moves = slot_authority(plan, params, rows, inputs["phases"], inputs["residual"], AUTHORITY_AMPLITUDE)
+        moves = slot_authority(plan, params, rows, inputs["phases"], inputs["residual"], base=trace)
         out["slot_authority"] = w.slot_authority * float(sum(max(0.0, m - w.slot_authority_max) for m in moves))
     return out
 

@@ -96,6 +96,8 @@ def test_slot_authority_is_the_kernel_stimulation_moved_by_the_slot(path, seed, 
             du = np.abs(_kernel_outputs(kernel, sensors, phases, shifted) - base)
             moved.append(du[:, targets][trace.in_group[:, cols]].mean())
         assert got[s] == pytest.approx(np.mean(moved), abs=1e-12)
+    # the caller's own trace of the record, passed in, gives the same numbers
+    assert slot_authority(kernel.plan, kernel.params, rows, phases, residual, amplitude, base=trace) == got
 
 
 def test_a_signed_slot_under_the_output_floor_is_clamped():

@@ -151,12 +151,15 @@ def active_share(trace: TermTrace, columns: list[int], *, reaching: bool = False
 
 
 def slot_authority(plan: KernelPlan, params: np.ndarray, rows: np.ndarray, phases: np.ndarray,
-                   residual: np.ndarray | None = None, amplitude: float = AUTHORITY_AMPLITUDE) -> list[float]:
+                   residual: np.ndarray | None = None, amplitude: float = AUTHORITY_AMPLITUDE,
+                   base: TermTrace | None = None) -> list[float]:
     """For each residual slot, how far `amplitude` on it moves its muscles' stimulation, open loop.
 
     The record is replayed with the slot's action shifted by +amplitude and by −amplitude (the other slots as
     recorded); the result is the mean |Δ stimulation| of the slot's target muscles over its terms' group time,
     the two signs averaged. Output clamping counts: a slot whose muscle sits at a bound moves it little.
+    `base`: `trace_terms` of this same record and residual, when the caller has it already (it is not traced
+    again).
     """
     n_slots = len(plan.residual_names)
     steps = rows.shape[0]
@@ -164,7 +167,8 @@ def slot_authority(plan: KernelPlan, params: np.ndarray, rows: np.ndarray, phase
         return []
     recorded = np.zeros((steps, n_slots)) if residual is None else np.asarray(residual, dtype=float).reshape(
         steps, n_slots)
-    base = trace_terms(plan, params, rows, phases, recorded)
+    if base is None:
+        base = trace_terms(plan, params, rows, phases, recorded)
     u0 = base.stimulation(plan)
     out = []
     for s, cols in enumerate(slot_terms(plan)):
