@@ -25,11 +25,13 @@ demo: $(STAMP)
 	MUJOCO_GL=egl $(BIN)/reflexdsl protocol protocols/quick.toml --out out/demo/quick --no-progress
 
 test: $(STAMP)
+	@$(BIN)/python -m reflexdsl.bench.machine
 	$(BIN)/ruff check reflexdsl envs agents tests examples
 	MUJOCO_GL=egl $(BIN)/pytest
 
 # the development loop: everything but the tests marked `slow` (pyproject.toml lists the marker)
 test-fast: $(STAMP)
+	@$(BIN)/python -m reflexdsl.bench.machine
 	MUJOCO_GL=egl $(BIN)/pytest -m "not slow"
 
 # a nightly-size run of the property/fuzz tests (tests/test_reliability.py, tests/lang/test_lang_fuzz.py):

@@ -1,17 +1,52 @@
 """Fixtures shared by every test folder. Folder-specific ones live in that folder's conftest.py.
 
 Markers (registered in pyproject.toml): `slow` marks the few tests that dominate the suite's time;
-`make test-fast` (pytest -m "not slow") leaves them out, `make test` runs everything.
+`make test-fast` (pytest -m "not slow") leaves them out, `make test` runs everything. `promise(KIND)` names the
+reproducibility promise a test checks against numbers made elsewhere or earlier (docs/RELIABILITY.md,
+"Reproducibility contract"): one of PROMISES.
 """
 
 from __future__ import annotations
 
+import signal
+import subprocess
 from pathlib import Path
 
 import pytest
 from hypothesis import strategies as st
+from promises import check_promises
 
 REPO = Path(__file__).resolve().parents[1]
+
+def pytest_report_header(config):
+    from reflexdsl.bench.machine import describe_machine, installed_versions, machine_line
+
+    return machine_line({**describe_machine(), **installed_versions()})
+
+
+def pytest_collection_modifyitems(config, items):
+    check_promises(items)
+
+
+def _default_signals() -> None:
+    # a background job of a non-interactive shell starts with SIGINT ignored, and exec keeps an ignored signal
+    # ignored: the child must get the default disposition for the interrupt the test sends it
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+
+
+def _spawn(argv: list[str], **kwargs) -> subprocess.Popen:
+    """`subprocess.Popen` for a test that signals its child: SIGINT/SIGTERM at their defaults in the child
+    whatever this process inherited, and stdin closed unless given, so the test passes in a terminal, as a
+    background job and with no stdin."""
+    kwargs.setdefault("stdin", subprocess.DEVNULL)
+    return subprocess.Popen(argv, preexec_fn=_default_signals, **kwargs)
+
+
+@pytest.fixture(scope="session")
+def spawn():
+    """`spawn(argv, **popen_kwargs)`: start a child the test will interrupt (see `_spawn`)."""
+    return _spawn
 
 
 @pytest.fixture(scope="session")

@@ -320,13 +320,13 @@ QUICK = ["--env-id", "Pendulum-v1", "--eval-episodes", "1", "--no-tensorboard", 
          "--set", "mpo.steps_between_batches=50", "--set", "mpo.batch_iterations=2"]
 
 
-def test_sigterm_saves_a_checkpoint_and_resume_removes_stale_temporaries(tmp_path):
+def test_sigterm_saves_a_checkpoint_and_resume_removes_stale_temporaries(tmp_path, spawn):
     from reflexdsl.agents.checkpoint import list_checkpoints, load_checkpoint
 
     run = tmp_path / "run"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    child = subprocess.Popen([REFLEXDSL, "train", *QUICK, "--steps", "1000000", "--checkpoint-every", "300",
-                              "--out", str(run)], stderr=subprocess.PIPE, text=True, env=env)
+    child = spawn([REFLEXDSL, "train", *QUICK, "--steps", "1000000", "--checkpoint-every", "300",
+                   "--out", str(run)], stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.monotonic() + 120
     while not list_checkpoints(run) and child.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)

@@ -82,20 +82,57 @@ def test_the_shipped_policy_folder_loads_and_walks(capsys):
     assert "(residual)" in capsys.readouterr().out
 
 
+# The shipped v1 policy from the nominal start (no noise, right leg in stance), 1 s: recorded 2026-12-22 on AMD EPYC
+# (2 CPUs), numpy 2 / torch 2.13.0 / mujoco 4.0.1, with `reflexdsl evaluate policies/residual_h0918_rs2_speed1.2_v1
+# --episodes 1 --duration 1 --noise 0 0 --legs right --json F`. With the kernels shaken (OPENBLAS_CORETYPE=Nehalem
+# ATEN_CPU_CAPABILITY=default) the returns agree to 4e-16 and the speeds to 2e-15 (relative).
+ONE_SECOND = {"policy": {"return": 269.03029021673825, "speed": 1.3120768601169663},
+              "nominal": {"return": 266.92036634439825, "speed": 1.3012265981264586}}
+# Over 25 s the last bit grows: eight starts perturbed by 1e-12 rad and rad/s spread the policy's return over 3.8
+# (7021.3-7025.1) and its speed error over 0.0011 m/s; the nominal's over 0.0034 and 3e-6. AMD against Intel:
+# 7024.362 against the recorded 7023.167, speed error 0.00258 against 0.00199. Tolerances: twice that spread.
+RETURN_TOLERANCE_25S, SPEED_ERROR_TOLERANCE_25S = 8.0, 0.002
+
+
+def _nominal_start(shipped: Path, out: Path, *extra: str) -> dict:
+    assert main(["evaluate", str(shipped), "--episodes", "1", "--noise", "0", "0", "--legs", "right",
+                 "--json", str(out), *extra]) == 0
+    return json.loads(out.read_text())
+
+
+@pytest.mark.promise("short-horizon")
+def test_the_shipped_policy_reproduces_its_recorded_first_second(tmp_path, capsys):
+    """1 s is too short for rounding to grow: return and speed equal the recorded ones to 1e-9 on any machine."""
+    got = _nominal_start(REPO / "policies" / "residual_h0918_rs2_speed1.2_v1", tmp_path / "one.json",
+                         "--duration", "1")["episodes"][0]
+    for who, recorded in ONE_SECOND.items():
+        assert got[who]["survived_s"] == 1.0 and not got[who]["fell"]
+        assert got[who]["return"] == pytest.approx(recorded["return"], rel=1e-9, abs=0), who
+        assert got[who]["speed"] == pytest.approx(recorded["speed"], rel=1e-9, abs=0), who
+
+
+@pytest.mark.promise("outcome")
 def test_the_shipped_policy_reproduces_its_recorded_nominal_start_result(tmp_path, capsys):
-    """The 25 s walk from the nominal initial state, recorded in the shipped summary.json, comes out the same."""
+    """The 25 s walk from the nominal initial state, recorded in the shipped summary.json (on Intel), by outcome:
+    both walk 25 s, the policy beats a = 0, return and speed error within the spread the last bit makes."""
     shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2_v1"
     recorded = json.loads((shipped / "summary.json").read_text())
     recorded = next(v for k, v in recorded.items() if k.startswith("test_results"))["nominal_start"]
-    out = tmp_path / "nominal.json"
-    assert main(["evaluate", str(shipped), "--episodes", "1", "--noise", "0", "0", "--legs", "right",
-                 "--json", str(out)]) == 0
+    got = _nominal_start(shipped, tmp_path / "nominal.json")["summary"]
     assert "policy better on: return" in capsys.readouterr().out
-    got = json.loads(out.read_text())["summary"]
     for who in ("policy", "nominal"):
         assert got[who]["survived"] == recorded[who]["survived"] == 1
-        assert got[who]["return"] == pytest.approx(recorded[who]["return"], rel=1e-9)
-        assert got[who]["speed_error"] == pytest.approx(recorded[who]["speed_error"], rel=1e-6)
+        assert got[who]["return"] == pytest.approx(recorded[who]["return"], abs=RETURN_TOLERANCE_25S)
+        assert got[who]["speed_error"] == pytest.approx(recorded[who]["speed_error"], abs=SPEED_ERROR_TOLERANCE_25S)
+
+
+@pytest.mark.promise("same-machine")
+def test_evaluate_twice_is_bit_identical(tmp_path, capsys):
+    """Same machine, seeds and versions: two runs of the same evaluation write the same numbers, compared with ==."""
+    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2"
+    first, second = (_nominal_start(shipped, tmp_path / f"{k}.json", "--duration", "2", "--episodes", "2",
+                                    "--noise", "0.02", "0.1") for k in ("a", "b"))
+    assert first["episodes"] == second["episodes"] and first["summary"] == second["summary"]
 
 
 def test_checkpoints_compares_every_checkpoint_on_validation_starts(runs, tmp_path, capsys):

@@ -52,6 +52,7 @@ def _agents_after_updates(config: MPOConfig, obs_dim: int, act_dim: int, critic_
     return runs
 
 
+@pytest.mark.promise("same-machine")
 @pytest.mark.parametrize("config, obs_dim, act_dim", [
     pytest.param(RESIDUAL, 121, 4, id="residual-walker-sizes"),
     pytest.param(SMALL, 9, 3, id="small"),

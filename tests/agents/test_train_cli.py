@@ -153,12 +153,12 @@ def test_a_corrupt_checkpoint_is_reported(short_run, tmp_path, capsys, fails):
           "is corrupt: its checksum does not match", "hint: delete it to resume from step_000000000200.ckpt")
 
 
-def test_interrupted_run_saves_a_checkpoint_and_resumes(tmp_path):
+def test_interrupted_run_saves_a_checkpoint_and_resumes(tmp_path, spawn):
     """Ctrl-C: the run saves where it is and exits 130; --resume continues from that step."""
     run = tmp_path / "run"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    child = subprocess.Popen([REFLEXDSL, "train", *QUICK, "--steps", "1000000", "--checkpoint-every", "300",
-                              "--eval-every", "0", "--out", str(run)], stderr=subprocess.PIPE, text=True, env=env)
+    child = spawn([REFLEXDSL, "train", *QUICK, "--steps", "1000000", "--checkpoint-every", "300",
+                   "--eval-every", "0", "--out", str(run)], stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.monotonic() + 120
     while not list_checkpoints(run) and child.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -175,21 +175,42 @@ def test_interrupted_run_saves_a_checkpoint_and_resumes(tmp_path):
     assert max(s for s, _ in list_checkpoints(run)) == step + 100
 
 
-# final actor and critic weight sums of a 600-step run per schedule, recorded before the schedules moved out of
-# the trainer (agents/schedules.py): any change in which minibatch runs when, on which data, changes them
+# final actor and critic weight sums of a 600-step run per schedule, recorded on Intel before the schedules moved out
+# of the trainer (agents/schedules.py). Promise "outcome" (docs/RELIABILITY.md): 22 Adam updates amplify the last
+# bit (Adam's step for a near-zero gradient follows its sign), so the sums agree only to a tolerance measured here:
+# AMD EPYC gives -5.7214389658 (8e-9 relative), the kernels shaken (OPENBLAS_CORETYPE=Nehalem
+# ATEN_CPU_CAPABILITY=default) -5.7214383319 (1.1e-7). A real change moves them far more: updates starting 2 steps
+# later 3e-2, the actor's learning rate changed by 0.1 % 2.8e-5 (by 1e-6: 3e-9, below the rounding spread; the MPO
+# update itself is held to its reference bit for bit, tests/agents/test_mpo_reference.py). Tolerance 1e-5.
 SCHEDULE_REFERENCE = {"rounds": (-5.721439012966584, 7.101043725910131),
                       "overlap": (-5.613135667445022, 7.1090106137271505)}
 
 
-@pytest.mark.parametrize("schedule", SCHEDULE_REFERENCE)
-def test_each_schedule_reproduces_its_recorded_run(tmp_path, schedule):
-    out = tmp_path / schedule
+def _schedule_run(out: Path, schedule: str) -> tuple[dict, tuple[float, float]]:
     assert main(["train", *QUICK, "--steps", "600", "--envs", "2", "--eval-every", "300", "--schedule", schedule,
                  "--out", str(out)]) == 0
     payload = load_checkpoint(list_checkpoints(out)[-1][1])
-    sums = tuple(sum(float(v.double().sum()) for v in payload["agent"][part].values()) for part in ("actor", "critic"))
-    assert payload["counters"]["updates"] == 22  # 2 minibatches per 50 steps from step 100 on, 11 groups
-    assert sums == pytest.approx(SCHEDULE_REFERENCE[schedule], rel=1e-9, abs=0)
+    return payload, tuple(sum(float(v.double().sum()) for v in payload["agent"][part].values())
+                          for part in ("actor", "critic"))
+
+
+@pytest.mark.promise("outcome")
+@pytest.mark.parametrize("schedule", SCHEDULE_REFERENCE)
+def test_each_schedule_reproduces_its_recorded_run(tmp_path, schedule):
+    payload, sums = _schedule_run(tmp_path / schedule, schedule)
+    assert payload["counters"]["updates"] == 22  # exact: 2 minibatches per 50 steps from step 100 on, 11 groups
+    assert sums == pytest.approx(SCHEDULE_REFERENCE[schedule], rel=1e-5, abs=0)
+
+
+@pytest.mark.promise("same-machine")
+def test_a_training_run_twice_is_bit_identical(tmp_path):
+    """Same machine, seed and versions: every weight of two 600-step runs is equal, compared with ==."""
+    first, _ = _schedule_run(tmp_path / "a", "overlap")
+    second, _ = _schedule_run(tmp_path / "b", "overlap")
+    for part in ("actor", "critic"):
+        assert first["agent"][part].keys() == second["agent"][part].keys()
+        for name, value in first["agent"][part].items():
+            assert torch.equal(value, second["agent"][part][name]), (part, name)
 
 
 def test_schedules_are_the_cli_choices():

@@ -113,6 +113,7 @@ class Pair:
                     assert np.array_equal(value[0], b.sensors[key][e]), (e, key)
 
 
+@pytest.mark.promise("same-machine")
 def test_walks_like_one_walker_per_env_for_2_s(topo, walking_params, noisy):
     """Different initial states, parameters, muscle strengths and pushes per env; none falls in 2 s."""
     n = 4

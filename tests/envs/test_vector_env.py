@@ -88,6 +88,7 @@ def run_side_by_side(venv, envs, seeds, mode, steps, action_seed=0):
     return lengths
 
 
+@pytest.mark.promise("same-machine")
 @pytest.mark.parametrize("mode", ["residual", "reflex"])
 def test_each_env_is_its_single_env_bit_for_bit(mode, make_env, topology_path, params_path, walking_params):
     """Walking parameters for all but one env, whose test parameters make it fall at about 2 s; another falls

@@ -34,6 +34,7 @@ def render(path: Path, what: str) -> str:
     return reflexdsl.compile(topo, dt=0.005, n_envs=1 if what == "source_n1" else BATCH).source
 
 
+@pytest.mark.promise("exact")
 @pytest.mark.parametrize("what", sorted(FILES))
 def test_golden(topologies, shipped, what):
     golden = GOLDEN / f"{shipped}.{FILES[what]}"

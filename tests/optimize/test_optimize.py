@@ -151,12 +151,12 @@ def test_an_init_file_of_another_topology_is_refused(tmp_path, capsys):
     assert "h0918_gh2010" in capsys.readouterr().err
 
 
-def test_ctrl_c_saves_and_resume_continues(tmp_path):
+def test_ctrl_c_saves_and_resume_continues(tmp_path, spawn):
     out = tmp_path / "d.params.json"
     cmd = [sys.executable, "-m", "reflexdsl", "optimize", TOPOLOGY, "--speed", "1.2", "--out", str(out),
            "--generations", "500", "--popsize", "4", "--workers", "1", "--episode", "1.5",
            "--initial-states", "1", "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = spawn(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     log = tmp_path / "d.log.csv"
     deadline = time.time() + 60
     while time.time() < deadline and not (log.exists() and len(log.read_text().splitlines()) >= 3):

@@ -72,10 +72,10 @@ filmstrip_times = [1.8, 2.05, 2.6]
 N_EPISODES = 2 * (3 + 3) + 2  # nominal + weakness for three controllers, push for one; two starts each
 
 
-def _cli(*args, **kwargs):
+def _cli(spawn, *args, **kwargs):
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    return subprocess.Popen([sys.executable, "-m", "reflexdsl", "protocol", *args], cwd=REPO, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+    return spawn([sys.executable, "-m", "reflexdsl", "protocol", *args], cwd=REPO, env=env,
+                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
 
 
 def _results(out: Path) -> dict[str, float]:
@@ -83,7 +83,7 @@ def _results(out: Path) -> dict[str, float]:
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
+def run(tmp_path_factory, spawn):
     """Run the protocol, interrupt it after two episodes, rerun it to the end; what each step saw."""
     tmp = tmp_path_factory.mktemp("protocol")
     params = tmp / "params.json"
@@ -91,14 +91,14 @@ def run(tmp_path_factory):
     protocol = tmp / "e2e.toml"
     protocol.write_text(PROTOCOL.format(params=params))
     out = tmp / "out"
-    first = _cli(str(protocol), "--out", str(out), "--workers", "1", "--no-render", "--no-progress")
+    first = _cli(spawn, str(protocol), "--out", str(out), "--workers", "1", "--no-render", "--no-progress")
     deadline = time.monotonic() + 120
     while len(_results(out)) < 2 and first.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
     first.send_signal(signal.SIGINT)
     _, first_err = first.communicate(timeout=60)
     before = _results(out)
-    second = _cli(str(protocol), "--out", str(out), "--no-progress")
+    second = _cli(spawn, str(protocol), "--out", str(out), "--no-progress")
     _, second_err = second.communicate(timeout=300)
     return {"tmp": tmp, "out": out, "protocol": protocol, "params": params, "first_rc": first.returncode,
             "first_err": first_err, "before": before, "second_rc": second.returncode, "second_err": second_err}
@@ -151,12 +151,12 @@ def test_the_report_has_the_papers_tables_beside_ours_and_the_figures(run):
     assert {g["condition"] for g in results["groups"]} == {"nominal", "soleus 90%", "push"}
 
 
-def test_a_changed_controller_reruns_only_its_episodes(run):
+def test_a_changed_controller_reruns_only_its_episodes(run, spawn):
     params = json.loads(run["params"].read_text())
     name = next(iter(params["params"]))
     params["params"][name] *= 1.01
     run["params"].write_text(json.dumps(params))
-    plan = _cli(str(run["protocol"]), "--out", str(run["out"]), "--plan")
+    plan = _cli(spawn, str(run["protocol"]), "--out", str(run["out"]), "--plan")
     stdout, stderr = plan.communicate(timeout=120)
     assert plan.returncode == 0, stderr
     to_run = [line for line in stdout.splitlines() if " to run " in line]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import json
 
+from reflexdsl.bench.machine import machine_line  # noqa: F401  (re-exported for the bench commands)
+
 
 def add_json_option(parser) -> None:
     parser.add_argument("--json", action="store_true",
@@ -14,8 +16,3 @@ def add_json_option(parser) -> None:
 def print_json(target: str, result) -> None:
     """A benchmark result (a dataclass) as JSON: {"bench": target, ...its fields}."""
     print(json.dumps({"bench": target, **dataclasses.asdict(result)}, indent=2))
-
-
-def machine_line(machine: dict) -> str:
-    versions = ", ".join(f"{name} {machine[name]}" for name in ("python", "numpy", "mujoco", "torch") if name in machine)
-    return f"machine: {machine['cpu']}, {machine['cpus']} CPUs; {versions}"
