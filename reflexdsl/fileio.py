@@ -1,13 +1,18 @@
-"""Small file helpers shared by every stage: atomic writes of bytes, text and JSON."""
+"""Small file helpers shared by every stage: atomic writes of bytes, text and JSON; the check every file a user
+names gets before it is read (a regular file of sane size: stat, never open, so a FIFO cannot make a command wait
+and /dev/zero cannot fill memory); and the probe that an output folder really takes a file."""
 
 from __future__ import annotations
 
 import json
 import os
 import re
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any
+
+from reflexdsl.errors import UserError
 
 # the process umask, read once: os.umask can only be read by setting it, which is racy in threaded code
 _UMASK = os.umask(0o022)
@@ -71,3 +76,59 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
 
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> Path:
     return write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+MiB = 1 << 20
+
+
+def input_file(path: str | os.PathLike, what: str, max_bytes: int, *, folder: bool = False) -> Path:
+    """`path` if it is a regular file of at most `max_bytes` (or, with `folder`, a directory); else UserError
+    (exit 1) naming `what` ("policy", "training config", ...). Only `stat` is called: opening a FIFO would wait
+    for a writer forever, and a device such as /dev/zero has no end."""
+    p = Path(path)
+    try:
+        mode, size = (info := p.stat()).st_mode, info.st_size
+    except FileNotFoundError:
+        raise UserError(f"{what} {p}: no such file", exit_code=1) from None
+    except OSError as exc:
+        raise UserError(f"{what} {p}: cannot be read ({exc.strerror or exc})", exit_code=1) from None
+    if stat.S_ISDIR(mode):
+        if folder:
+            return p
+        raise UserError(f"{what} {p}: is a folder, not a file", exit_code=1)
+    if not stat.S_ISREG(mode):
+        raise UserError(f"{what} {p}: not a regular file (a FIFO, socket or device); it is not read",
+                        exit_code=1)
+    if size > max_bytes:
+        raise UserError(f"{what} {p}: {size / MiB:.1f} MiB, more than the {max_bytes / MiB:g} MiB such a file "
+                        "can be; it is not read", exit_code=1)
+    return p
+
+
+def read_input(path: str | os.PathLike, what: str, max_bytes: int) -> bytes:
+    """The bytes of a file the user named, after `input_file`; never more than `max_bytes` are read (a file
+    that grows while it is read is refused, not followed)."""
+    p = input_file(path, what, max_bytes)
+    try:
+        with open(p, "rb") as handle:
+            data = handle.read(max_bytes + 1)
+    except OSError as exc:
+        raise UserError(f"{what} {p}: cannot be read ({exc.strerror or exc})", exit_code=1) from None
+    if len(data) > max_bytes:
+        raise UserError(f"{what} {p}: more than {max_bytes / MiB:g} MiB; it is not read", exit_code=1)
+    return data
+
+
+def folder_takes_files(folder: str | os.PathLike) -> str | None:
+    """None if a file can be created in the existing `folder` (a temporary one is made and removed), else why
+    not. `os.access` is not enough: as root it says yes for /proc and for read-only mounts."""
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".reflexdsl-probe-", suffix=".tmp")
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    os.close(fd)
+    try:
+        os.unlink(probe)
+    except OSError:
+        pass
+    return None

@@ -20,7 +20,7 @@ SOURCES = {"reflexdsl": "reflexdsl", "envs": "reflexdsl.envs", "agents": "reflex
 # ---- the package's rooms (a module belongs to the longest prefix that matches) ----------------------
 ROOMS = {
     "reflexdsl": "public",  # reflexdsl/__init__.py: the lazily exported public API
-    "reflexdsl.errors": "core", "reflexdsl.fileio": "core", "reflexdsl.trajectory": "core",
+    "reflexdsl.errors": "core", "reflexdsl.fileio": "core", "reflexdsl.trajectory": "core", "reflexdsl.limits": "core",
     "reflexdsl.resources": "core",
     "reflexdsl.lang": "lang",
     "reflexdsl.envs": "envs",

@@ -9,6 +9,10 @@ import sys
 from pathlib import Path
 
 from reflexdsl.errors import UserError
+from reflexdsl.fileio import input_file
+from reflexdsl.limits import MAX_DURATION_S
+
+from . import options
 
 EXAMPLES = """examples:
   reflexdsl inspect topologies/h0918_rs2.reflex --params topologies/h0918_rs2.speed1.2.params.json --speed 1.2
@@ -20,6 +24,9 @@ EXAMPLES = """examples:
 """
 
 INPUTS_FORMAT = "reflexdsl.kernel-inputs/1"
+# a recording of the longest walk (600 s: 120 000 control steps of ~70 sensor values and the phases) is ~70 MB
+# of float64 uncompressed; more, compressed or not, is not a recording --save-inputs writes
+MAX_INPUTS_BYTES = 256 << 20
 
 
 def register(subparsers) -> None:
@@ -68,24 +75,21 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+MIN_WALK_S = 2.0  # the activity table and the probes need a few gait cycles
+
+
 def _check_args(args) -> None:
-    if args.speed is not None and not (math.isfinite(args.speed) and 0 < args.speed < 3):
-        raise UserError(f"--speed {args.speed}: a walking speed in (0, 3) m/s")
-    if not (math.isfinite(args.duration) and 2.0 <= args.duration <= 600.0):
-        raise UserError("--duration must be between 2 and 600 s")
+    walk_s = options.real(MIN_WALK_S, MAX_DURATION_S, what="a duration in seconds")
+    options.check_all(args, {"--speed": options.speed, "--duration": walk_s, "--episode": walk_s,
+                             "--starts": options.whole(1, 1000), "--first-seed": options.seed,
+                             "--workers": options.whole(1, 1024), "--suggest-residual": options.whole(1, 1000)})
+    options.check("--noise", args.noise[0], options.position_noise)
+    options.check("--noise", args.noise[1], options.velocity_noise)
     if not (math.isfinite(args.step) and 0 < args.step < 1):
         raise UserError("--step must be in (0, 1), e.g. 0.1 for ±10 %")
-    if args.starts is not None and not 1 <= args.starts <= 1000:
-        raise UserError("--starts must be between 1 and 1000")
-    if args.episode is not None and not (math.isfinite(args.episode) and 2.0 <= args.episode <= 600.0):
-        raise UserError("--episode must be between 2 and 600 s")
-    if args.first_seed is not None and args.first_seed < 0:
-        raise UserError("--first-seed must be 0 or more")
     for flag, value in (("--offset", args.offset), ("--ou-std", args.ou_std), ("--white-std", args.white_std)):
         if not (math.isfinite(value) and 0 < value <= 1):
             raise UserError(f"{flag} must be in (0, 1] (a residual action)")
-    if not all(math.isfinite(v) and 0 <= v <= 1 for v in args.noise):
-        raise UserError("--noise values must be in [0, 1] (rad, rad/s)")
     from reflexdsl.optimize.readiness import PROBE_KINDS
 
     unknown = set(args.probes.split(",")) - set(PROBE_KINDS)
@@ -95,10 +99,6 @@ def _check_args(args) -> None:
         raise UserError("choose one of --sensitivity and --readiness")
     if args.readiness and args.inputs:
         raise UserError("--inputs replays a recording; --readiness must walk", hint="drop one of them")
-    if args.workers is not None and args.workers < 1:
-        raise UserError("--workers must be at least 1")
-    if args.suggest_residual is not None and args.suggest_residual < 1:
-        raise UserError("--suggest-residual must be at least 1")
     if (args.suggest_residual or args.only) and not args.sensitivity:
         raise UserError("--only and --suggest-residual belong to --sensitivity", hint="add --sensitivity")
     if args.inputs and args.sensitivity:
@@ -106,12 +106,12 @@ def _check_args(args) -> None:
     for flag, path, suffix in (("--inputs", args.inputs, ".npz"), ("--save-inputs", args.save_inputs, ".npz")):
         if path and not path.endswith(suffix):
             raise UserError(f"{flag} {path}: kernel inputs are an {suffix} file")
-    if args.inputs and not Path(args.inputs).is_file():
-        raise UserError(f"--inputs {args.inputs}: no such file", exit_code=1)
+    if args.inputs:
+        input_file(args.inputs, "--inputs", MAX_INPUTS_BYTES)  # a FIFO or /dev/zero is refused unread
     if args.save_inputs and not Path(args.save_inputs).resolve().parent.is_dir():
         raise UserError(f"--save-inputs {args.save_inputs}: the folder does not exist")
-    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise UserError(f"--out {args.out}: exists and is not a folder")
+    options.output_path(args.save_inputs, "--save-inputs")
+    options.output_path(args.out, "--out", folder=True)
 
 
 def run(args) -> int:
@@ -176,40 +176,76 @@ def _write_inputs(path: str, kernel, inputs: dict, meta: dict) -> None:
 
 
 def _read_inputs(path: str, kernel):
+    """The kernel inputs recorded in `path` (--save-inputs), every part checked before use: the archive's size
+    unpacked, the header's types, the arrays' kinds, shapes and values. UserError (exit 1) naming the problem."""
+    import zipfile
+
     import numpy as np
 
+    def bad(problem: str) -> UserError:
+        return UserError(f"{path}: not a kernel-inputs recording ({problem})",
+                         hint="write one with `reflexdsl inspect ... --save-inputs FILE.npz`", exit_code=1)
+
+    input_file(path, "--inputs", MAX_INPUTS_BYTES)
     try:
+        with zipfile.ZipFile(path) as archive:  # np.load would unpack a member of any size
+            unpacked = sum(info.file_size for info in archive.infolist())
+        if unpacked > MAX_INPUTS_BYTES:
+            raise bad(f"{unpacked >> 20} MiB unpacked, more than {MAX_INPUTS_BYTES >> 20} MiB")
         with np.load(path, allow_pickle=False) as data:
+            if "header" not in data.files:
+                raise bad("no header")
             header = json.loads(str(data["header"]))
             if not isinstance(header, dict) or header.get("format") != INPUTS_FORMAT:
                 found = header.get("format") if isinstance(header, dict) else type(header).__name__
                 raise UserError(f"{path}: not a kernel-inputs recording (format {found!r})", exit_code=1)
-            sensors = {k.removeprefix("sensor."): np.asarray(data[k], dtype=float) for k in data.files
-                       if k.startswith("sensor.")}
-            phases = np.asarray(data["phases"])
-            residual = np.asarray(data["residual"], dtype=float) if "residual" in data.files else None
-    except (OSError, ValueError, KeyError, EOFError) as exc:  # JSONDecodeError is a ValueError
-        raise UserError(f"{path}: not a kernel-inputs recording ({exc})",
-                        hint="write one with `reflexdsl inspect ... --save-inputs FILE.npz`", exit_code=1) from None
+            if "phases" not in data.files:
+                raise bad("no gait phases")
+            arrays = {k: data[k] for k in data.files if k.startswith("sensor.") or k in ("phases", "residual")}
+    except UserError:
+        raise
+    except RecursionError:
+        raise bad("its header is nested too deeply") from None
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, RuntimeError, NotImplementedError) as exc:
+        raise bad(f"{type(exc).__name__}: {exc}") from None  # JSONDecodeError is a ValueError
+    for name, value in arrays.items():
+        numeric = value.dtype.kind in "iu" if name == "phases" else value.dtype.kind in "iuf"
+        if not numeric or value.ndim not in (1, 2) or not np.isfinite(value).all():
+            raise bad(f"{name} must be a 1-D or 2-D array of finite numbers, got {value.dtype} of shape "
+                      f"{value.shape}")
+    sensors = {k.removeprefix("sensor."): v.astype(float) for k, v in arrays.items() if k.startswith("sensor.")}
+    phases, residual = arrays["phases"], arrays.get("residual")
     if header.get("topology_hash") != kernel.plan.structure_hash:
         raise UserError(f"{path} was recorded with another topology", exit_code=1,
                         hint="inspect it with the topology it was recorded with")
-    if abs(float(header.get("dt", -1)) - kernel.dt) > 1e-12:
-        raise UserError(f"{path} was recorded with a control step of {header.get('dt')} s, not {kernel.dt} s",
-                        exit_code=1)
-    params = header.get("params", {})
-    if set(params) != set(kernel.param_names):
+    dt = header.get("dt")
+    if not (isinstance(dt, int | float) and not isinstance(dt, bool) and abs(dt - kernel.dt) <= 1e-12):
+        raise UserError(f"{path} was recorded with a control step of {dt!r} s, not {kernel.dt} s", exit_code=1)
+    params = header.get("params")
+    if not isinstance(params, dict) or set(params) != set(kernel.param_names):
         raise UserError(f"{path}: its parameters do not match the topology's", exit_code=1)
-    kernel.params = np.array([float(params[n]) for n in kernel.param_names])
+    values = [params[n] for n in kernel.param_names]
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in values):
+        raise bad("its parameter values must be finite numbers")
+    meta = header.get("meta", {})
+    if not isinstance(meta, dict):
+        raise bad(f"its meta must be an object, got {type(meta).__name__}")
+    kernel.params = np.array(values, dtype=float)
     steps = phases.shape[0] if phases.ndim == 2 else -1
     if phases.ndim != 2 or phases.shape[1] != len(kernel.legs) or any(v.shape[0] != steps for v in sensors.values()):
         raise UserError(f"{path}: arrays of inconsistent shape", exit_code=1)
-    if not np.all(np.isfinite(phases)) or phases.min(initial=0) < 0 or phases.max(initial=0) > 4:
+    if phases.min(initial=0) < 0 or phases.max(initial=0) > 4:
         raise UserError(f"{path}: gait phases must be integers 0–4", exit_code=1)
-    if residual is not None and residual.shape != (steps, len(kernel.residual_names)):
-        raise UserError(f"{path}: residual actions of shape {residual.shape}, expected "
-                        f"({steps}, {len(kernel.residual_names)})", exit_code=1)
-    meta = dict(header.get("meta", {}))
+    if residual is not None:
+        residual = residual.astype(float)
+        if residual.shape != (steps, len(kernel.residual_names)):
+            raise UserError(f"{path}: residual actions of shape {residual.shape}, expected "
+                            f"({steps}, {len(kernel.residual_names)})", exit_code=1)
+    meta = {k: v for k, v in meta.items() if isinstance(v, str | int | float | bool) or v is None}
+    for key, value in list(meta.items()):  # shown in the report's title: the recorded walk's own numbers
+        if key in ("speed_target", "walked_s", "duration_s", "mean_speed") and not (
+                isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)):
+            meta.pop(key)
     meta["source"] = path
     return {"sensors": sensors, "phases": phases.astype(int), "residual": residual}, meta
 
@@ -246,7 +282,7 @@ def _report_activity(args, kernel, inputs: dict, meta: dict) -> int:
     print(text_json if args.json else text_md, end="")
     if not slots:
         print("note: the topology has no residual slots", file=sys.stderr)
-    if meta.get("survived") is False:
+    if meta.get("survived") is False and meta.get("walked_s") is not None:
         print(f"warning: the walker fell after {meta['walked_s']:.2f} s; the table covers that time only",
               file=sys.stderr)
     for line in warnings(terms, slots):

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from reflexdsl.errors import UserError
+from reflexdsl.limits import MAX_DURATION_S
 
 from . import options
 
@@ -123,13 +124,15 @@ def run(args) -> int:
     if args.perturbed_states and not (args.slot_offset or args.slot_ou_std):
         raise UserError("--perturbed-states needs a perturbation", hint="add --slot-offset 0.2 and/or --slot-ou-std 0.2")
     options.check_all(args, {
-        "--speed": options.real(0, 3, lo_open=True), "--generations": options.whole(1, 100_000),
+        "--speed": options.speed, "--generations": options.whole(1, 100_000),
         "--popsize": options.whole(4, 10_000), "--workers": options.whole(1, 1024),
         "--sigma": options.real(0, 100, lo_open=True), "--seed": options.whole(1, options.MAX_SEED),
-        "--episode": options.real(1, 600, lo_open=True), "--initial-states": options.whole(1, 1000),
+        "--episode": options.real(1, MAX_DURATION_S, lo_open=True), "--initial-states": options.whole(1, 1000),
         "--perturbed-states": options.whole(0, 1000), "--slot-offset": options.real(0, 1),
         "--slot-ou-std": options.real(0, 1), "--slot-ou-tau": options.real(0, 100, lo_open=True),
-        "--perturbed-episode": options.real(1, 600, lo_open=True)})
+        "--perturbed-episode": options.real(1, MAX_DURATION_S, lo_open=True)})
+    if args.backend == "ray":  # an address where nothing answers would make ray.init retry for minutes
+        options.ray_address(args.ray_address, "--ray-address")
     limits = _parse_limits(args.limit)
     weights = ObjectiveWeights()
     if args.weights:

@@ -12,10 +12,10 @@ import math
 import os
 from pathlib import Path
 
+from reflexdsl import limits
 from reflexdsl.errors import UserError
-
-MAX_SEED = 2**32 - 1  # numpy's SeedSequence, torch and MuJoCo all take this range
-MIN_DT_S, MAX_DT_S = 1e-4, 0.1  # the control step the kernel accepts on the command line
+from reflexdsl.fileio import folder_takes_files
+from reflexdsl.limits import MAX_DT_S, MAX_SEED, MIN_DT_S  # noqa: F401 (re-exported: commands name them here)
 
 
 def real(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False, what: str = "a number"):
@@ -76,6 +76,14 @@ def check_all(args, specs: dict) -> None:
 
 seed = whole(0, MAX_SEED)
 dt = real(MIN_DT_S, MAX_DT_S, what="a control step in seconds")
+# the walker's options, with the bounds of reflexdsl/limits.py (protocol files and recipes use the same)
+speed = real(0, limits.MAX_SPEED_M_S, lo_open=True, what="a speed in m/s")
+duration = real(limits.MIN_DURATION_S, limits.MAX_DURATION_S, what="a duration in seconds")
+push_force = real(0, limits.MAX_PUSH_N, what="a force in newtons")
+push_time = real(0, limits.MAX_PUSH_TIME_S, what="a time in seconds")
+push_period = real(0, limits.MAX_PUSH_TIME_S, lo_open=True, what="a period in seconds")
+position_noise = real(0, limits.MAX_POSITION_NOISE, what="a standard deviation in rad")
+velocity_noise = real(0, limits.MAX_VELOCITY_NOISE, what="a standard deviation in rad/s")
 
 
 def output_path(path: str | os.PathLike | None, flag: str, *, force: bool = True, folder: bool = False) -> None:
@@ -92,8 +100,9 @@ def output_path(path: str | os.PathLike | None, flag: str, *, force: bool = True
         parent = parent.parent
     if not parent.is_dir():
         raise UserError(f"{flag} {path}: {parent} is a file, not a folder")
-    if not os.access(parent, os.W_OK):
-        raise UserError(f"{flag} {path}: the folder {parent} is not writable")
+    why = folder_takes_files(parent)  # a file really created and removed: os.access says yes as root on /proc
+    if why is not None:
+        raise UserError(f"{flag} {path}: nothing can be written in the folder {parent} ({why})")
     if folder:
         if p.exists() and not p.is_dir():
             raise UserError(f"{flag} {path}: exists and is not a folder")
@@ -104,3 +113,28 @@ def output_path(path: str | os.PathLike | None, flag: str, *, force: bool = True
         raise UserError(f"{flag} {path}: exists and is not a regular file")
     if p.exists() and not force:
         raise UserError(f"{flag} {path}: exists", hint="add --force to overwrite it")
+
+
+RAY_CONNECT_TIMEOUT_S = 5.0
+
+
+def ray_address(address: str | None, flag: str) -> None:
+    """Refuse (exit 2, within seconds) a Ray cluster address where nothing answers: `ray.init` would retry its
+    connection for minutes. `address` None means the RAY_ADDRESS variable if set, else a cluster started here;
+    "auto" and "local" are Ray's own. Only that a port answers is checked, not that it is Ray's."""
+    import socket
+
+    if address is None:
+        address, flag = os.environ.get("RAY_ADDRESS") or None, "RAY_ADDRESS"
+    if address is None or address in ("auto", "local"):
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UserError(f"{flag} {address!r}: expected HOST:PORT (or ray://HOST:PORT)",
+                        hint="e.g. --ray-address 10.0.0.5:6379, the address `ray start --head` prints")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=RAY_CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise UserError(f"{flag} {address}: no Ray cluster answers there ({exc.strerror or exc})",
+                        hint="start one with `ray start --head`, or leave the address out to start one here") \
+            from None

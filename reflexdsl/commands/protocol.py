@@ -3,13 +3,18 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from pathlib import Path
 
 from reflexdsl.errors import UserError
+from reflexdsl.fileio import folder_takes_files, remove_stale_temporaries
 
+from . import options
 from .common import command_parser
+
+LOCK = ".protocol.lock"  # held (flock) while a run writes the folder
 
 EXAMPLES = """examples:
   reflexdsl protocol protocols/quick.toml --out out/quick            # a few minutes on 2 cores
@@ -29,8 +34,8 @@ def register(subparsers) -> None:
         examples=EXAMPLES)
     p.add_argument("protocol", metavar="FILE", help="a protocol file (.toml), e.g. protocols/quick.toml")
     p.add_argument("--out", required=True, metavar="DIR", help="run folder: the episode cache and the report")
-    p.add_argument("--workers", type=int, help="worker processes (default: the number of CPUs)")
-    p.add_argument("--batch", type=int, default=16, metavar="N",
+    p.add_argument("--workers", type=options.whole(1, 1024), help="worker processes (default: the number of CPUs)")
+    p.add_argument("--batch", type=options.whole(1, 1024), default=16, metavar="N",
                    help="episodes each worker runs side by side in one vector env (default 16, fewer when that "
                         "keeps every worker busy; 1: one env per episode); an episode's result does not depend on it")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
@@ -46,48 +51,99 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from reflexdsl.protocol import Cache, Interrupted, load_protocol, plan_episodes, run_plan, write_report
+    from reflexdsl.protocol.report import output_problems
 
-    if args.workers is not None and args.workers < 1:
-        raise UserError(f"--workers must be at least 1, got {args.workers}")
-    if not 1 <= args.batch <= 1024:
-        raise UserError(f"--batch must be a whole number in [1, 1024], got {args.batch}")
+    if args.backend == "ray":
+        options.ray_address(args.ray_address, "--ray-address")
+    elif args.ray_address is not None:
+        raise UserError("--ray-address is for --backend ray")
     protocol = load_protocol(args.protocol)
-    if not args.plan:
-        try:
-            Path(args.out).mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise UserError(f"--out {args.out}: cannot make the run folder ({exc.strerror})") from None
+    out = Path(args.out)
+    options.output_path(out, "--out", folder=True)  # before any episode runs: a file or /proc is refused now
+    problems = output_problems(out)
+    if problems:
+        raise UserError("; ".join(problems), hint="move it away or choose another --out")
     plan = plan_episodes(protocol)
+    with _run_folder(out, create=not args.plan):
+        return _run(args, plan, protocol, Cache(out), Interrupted, run_plan, write_report)
+
+
+def _run(args, plan, protocol, cache, Interrupted, run_plan, write_report) -> int:  # noqa: N803 (a class)
     for r in plan.controllers:
         if r.missing:
             print(f"missing  {r.controller.name}: {r.missing} (its rows say so)", file=sys.stderr)
     unique = plan.unique()
-    cache = Cache(args.out)
-    cached = sum(cache.has(e.key) for e in unique)
+    state = cache.scan(unique)
+    names = {e.key: e for e in plan.episodes}
+    for key, reason in state.damaged.items():
+        e = names[key]
+        c = plan.controllers[e.controller].controller
+        then = "it runs again" if not (args.plan or args.report_only) else "it counts as not run"
+        print(f"damaged  episode {key} ({c.name}, {e.condition}, start {e.start}): {reason}; {then}",
+              file=sys.stderr)
     print(f"protocol {args.protocol}: {len(plan.controllers)} controllers, {len(protocol.conditions)} conditions, "
-          f"{len(unique)} episodes ({cached} cached)", file=sys.stderr)
+          f"{len(unique)} episodes ({len(state.results)} cached"
+          + (f", {len(state.damaged)} damaged" if state.damaged else "") + ")", file=sys.stderr)
     if args.plan:
         for e in plan.episodes:
             c = plan.controllers[e.controller].controller
-            print(f"{e.key}  {'cached' if cache.has(e.key) else 'to run':6}  {c.name:40} {e.condition:24} "
-                  f"start {e.start} (seed {e.spec['seed']})")
+            status = "cached" if e.key in state.results else "damaged" if e.key in state.damaged else "to run"
+            print(f"{e.key}  {status:7}  {c.name:40} {e.condition:24} start {e.start} (seed {e.spec['seed']})")
         return 0
     stats_text = ""
     if not args.report_only:
         try:
             stats = run_plan(plan, args.out, workers=args.workers, backend=args.backend,
-                             progress=not args.no_progress, ray_address=args.ray_address, batch=args.batch)
+                             progress=not args.no_progress, ray_address=args.ray_address, batch=args.batch,
+                             state=state)
         except Interrupted as exc:
             print(f"interrupted: {exc.done} of {exc.total} episodes are cached in {cache.folder}; rerun the same "
                   "command to continue", file=sys.stderr)
             return 130
         per = sum(stats.episode_s) / len(stats.episode_s) if stats.episode_s else None
         stats_text = (f"Episodes: {stats.planned} ({stats.cached} from the cache, {stats.ran} run now in "
-                      f"{stats.wall_s:.0f} s" + (f", {per:.2f} s of one worker per episode" if per else "") + ").")
+                      f"{stats.wall_s:.0f} s" + (f", {per:.2f} s of one worker per episode" if per else "")
+                      + (f"; {len(stats.damaged)} damaged records run again" if stats.damaged else "") + ").")
         print(stats_text, file=sys.stderr)
         for key, message in stats.errors.items():
             print(f"failed   episode {key}: {message}", file=sys.stderr)
+        state = None  # the report reads the cache as the run left it
     started = time.perf_counter()
-    files = write_report(plan, args.out, stats_text, render=not args.no_render)
+    if state is None:
+        state = cache.scan(plan.episodes)
+    files = write_report(plan, args.out, stats_text, render=not args.no_render, state=state)
     print(f"wrote    {', '.join(str(f) for f in files)} ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
+    if args.report_only and state.damaged:
+        raise UserError(f"{len(state.damaged)} cached episode record(s) in {cache.folder} are damaged (listed above); "
+                        "the report counts them as not run", hint="rerun without --report-only to run them again",
+                        exit_code=1)
     return 1 if not args.report_only and stats.errors else 0
+
+
+@contextlib.contextmanager
+def _run_folder(out: Path, create: bool):
+    """The run folder, made if `create`, its stale temporaries removed and held with a lock for the run, so that
+    two runs never write one cache; nothing is made or held for --plan."""
+    if not create:
+        yield
+        return
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {out}: cannot make the run folder ({exc.strerror})") from None
+    why = folder_takes_files(out)
+    if why is not None:
+        raise UserError(f"--out {out}: nothing can be written there ({why})")
+    remove_stale_temporaries(out, {"report.md", "report.html", "results.json"})
+    try:
+        import fcntl
+    except ImportError:  # not on this system: no lock (two runs on one folder are the user's to avoid)
+        yield
+        return
+    with open(out / LOCK, "a") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise UserError(f"--out {out}: another `reflexdsl protocol` is running on this folder",
+                            hint="wait for it, or choose another --out") from None
+        yield

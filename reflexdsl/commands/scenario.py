@@ -8,10 +8,9 @@ import math
 from pathlib import Path
 
 from reflexdsl.errors import UserError
+from reflexdsl.limits import MAX_POSITION_NOISE, MAX_STRENGTH, MAX_VELOCITY_NOISE
 
 from . import options
-
-MAX_POSITION_NOISE, MAX_VELOCITY_NOISE = 0.5, 5.0  # std of the initial-state noise; more starts in a fall
 
 
 def add_scenario_arguments(p) -> None:
@@ -47,10 +46,9 @@ def scenario_from_args(args) -> tuple[list, dict[str, float]]:
             pushes.append(Push(args.push, args.push_start, args.push_duration, args.push_period))
         except ValueError as exc:
             raise UserError(f"--push: {exc}") from None
-    options.check_all(args, {"--speed": options.real(0, 3, lo_open=True), "--duration": options.real(0.025, 600),
-                             "--push": options.real(0, 10_000), "--push-start": options.real(0, 3600),
-                             "--push-duration": options.real(0, lo_open=True),
-                             "--push-period": options.real(0, 3600, lo_open=True)})
+    options.check_all(args, {"--speed": options.speed, "--duration": options.duration, "--push": options.push_force,
+                             "--push-start": options.push_time, "--push-duration": options.push_period,
+                             "--push-period": options.push_period})
     return pushes, parse_weakness(args.weakness)
 
 
@@ -83,8 +81,8 @@ def parse_weakness(items: list[str]) -> dict[str, float]:
                 scale = float(value)
             except ValueError:
                 raise UserError(f"--weakness {part!r}: {value!r} is not a number") from None
-            if not (0.0 < scale <= 2.0) or not math.isfinite(scale):
-                raise UserError(f"--weakness {part!r}: the scale must be in (0, 2] (1 = nominal strength)")
+            if not (0.0 < scale <= MAX_STRENGTH) or not math.isfinite(scale):
+                raise UserError(f"--weakness {part!r}: the scale must be in (0, {MAX_STRENGTH:g}] (1 = nominal strength)")
             if name in MUSCLES:
                 out[name] = scale
             elif name in MUSCLE_STEMS:

@@ -9,7 +9,8 @@ nominal condition) runs once. Code changes the key does not see; bump EPISODE_FO
 
 The cache is DIR/episodes/<key>.json (outcome, gait metrics) beside <key>.npz (the trajectory's columns the
 report needs); the worker writes the .npz, then the .json, each atomically, so a .json means a finished episode
-and an interrupt never leaves a half-written one.
+and an interrupt never leaves a half-written one. Every record carries digests and is checked when read
+(cache.py): a damaged one is reported and its episode runs again.
 """
 
 from __future__ import annotations
@@ -25,19 +26,16 @@ from typing import Any
 import numpy as np
 
 from reflexdsl.errors import UserError
-from reflexdsl.fileio import write_json_atomic
 from reflexdsl.resources import DEFAULT_TOPOLOGY
 from reflexdsl.trajectory import Trajectory
 
+from .cache import CACHE_FOLDER, KEPT_COLUMNS, KEPT_PREFIXES, Cache, write_record
 from .spec import POLICY_METHODS, Condition, Controller, Protocol
 
+__all__ = ["CACHE_FOLDER", "EPISODE_FORMAT", "Cache", "Episode", "Plan", "ResolvedController", "plan_episodes",
+           "run_batch", "run_one"]
+
 EPISODE_FORMAT = 1
-CACHE_FOLDER = "episodes"
-# the trajectory columns the report reads (gait analysis, residual RMS, rendering, the push arrow)
-KEPT_PREFIXES = ("residual.", "limit_torque.knee")
-KEPT_COLUMNS = ("pelvis_tilt", "pelvis_tx", "pelvis_ty", "hip_flexion_r", "knee_angle_r", "ankle_angle_r",
-                "hip_flexion_l", "knee_angle_l", "ankle_angle_l", "com_pos_x", "com_pos_y", "com_vel_x",
-                "grf_r_x", "grf_r_y", "grf_l_x", "grf_l_y", "phase_r", "phase_l", "push_force")
 
 
 def file_hash(path: str | Path) -> str:
@@ -155,30 +153,6 @@ def plan_episodes(protocol: Protocol) -> Plan:
     return Plan(protocol, controllers, episodes)
 
 
-# ------------------------------------------------------------------ the cache
-class Cache:
-    def __init__(self, out_dir: str | Path):
-        self.folder = Path(out_dir) / CACHE_FOLDER
-
-    def result_path(self, key: str) -> Path:
-        return self.folder / f"{key}.json"
-
-    def trajectory_path(self, key: str) -> Path:
-        return self.folder / f"{key}.npz"
-
-    def has(self, key: str) -> bool:
-        return self.result_path(key).is_file() and self.trajectory_path(key).is_file()
-
-    def load(self, key: str) -> dict | None:
-        try:
-            return json.loads(self.result_path(key).read_text())
-        except (OSError, ValueError):
-            return None
-
-    def trajectory(self, key: str) -> Trajectory:
-        return Trajectory.load(self.trajectory_path(key))
-
-
 # ------------------------------------------------------------------ the worker
 _ENVS: dict[str, Any] = {}  # per process: env by everything but the seed (building one costs ~0.4 s)
 _POLICIES: dict[str, Any] = {}
@@ -292,10 +266,7 @@ def _finish(key: str, spec: dict, run: dict, outcome: dict, traj: Trajectory, re
               if spec["mode"] == "residual" else {},
               "metrics": metrics, "analysis_error": analysis_error,
               "wall_s": wall_s + time.perf_counter() - started, "pid": os.getpid()}
-    folder.mkdir(parents=True, exist_ok=True)
-    traj.save(folder / f"{key}.npz")
-    write_json_atomic(folder / f"{key}.json", result)
-    return result
+    return write_record(folder, key, spec, result, traj)  # with the digests every reader checks (cache.py)
 
 
 # per process: a vector env by mode and topology (its envs are configured for each episode) and its size

@@ -8,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from .episodes import Cache, Plan, ResolvedController
+from .cache import Cache, CacheState
+from .episodes import Plan, ResolvedController
 from .spec import Condition
 
 __all__ = ["FigureEntry", "Group", "collect"]
@@ -79,14 +80,17 @@ class Group:
         return out
 
 
-def collect(plan: Plan, out_dir) -> dict[tuple[int, str], Group]:
-    cache = Cache(out_dir)
+def collect(plan: Plan, out_dir, state: CacheState | None = None) -> dict[tuple[int, str], Group]:
+    """The plan's episodes by controller and condition, with the verified results the cache holds (`state`, a
+    scan of it; a damaged record counts as not finished)."""
+    if state is None:
+        state = Cache(out_dir).scan(plan.episodes)
     groups: dict[tuple[int, str], Group] = {}
     for e in plan.episodes:
         g = groups.setdefault((e.controller, e.condition),
                               Group(plan.controllers[e.controller], plan.protocol.condition(e.condition), []))
         g.keys.append(e.key)
-        result = cache.load(e.key) if cache.has(e.key) else None
+        result = state.results.get(e.key)
         if result is not None:
             g.results.append(result)
     return groups

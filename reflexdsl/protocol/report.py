@@ -19,6 +19,7 @@ import numpy as np
 
 from reflexdsl.fileio import write_json_atomic, write_text_atomic
 
+from .cache import CACHE_FOLDER, Cache, CacheState
 from .episodes import Plan
 from .groups import FigureEntry, Group, _experiment_groups, _nominal_condition, collect
 from .paper import level_key, paper_push, paper_speeds, paper_title, paper_value, speed_key
@@ -269,24 +270,30 @@ def table9(plan, groups) -> Table:
                  _missing_methods(plan, push, ("residual", "cmaes"), "the push conditions"))
 
 
-def overview(plan, groups) -> Table:
-    rows = []
+def overview(plan, groups, damaged: dict[str, str] | None = None) -> Table:
+    rows, notes = [], []
+    damaged = damaged or {}
     for r in plan.controllers:
         c = r.controller
         mine = [g for g in groups.values() if g.rc.index == r.index]
         done = sum(len(g.results) for g in mine)
         planned = sum(len(g.keys) for g in mine)
+        bad = len({k for g in mine for k in g.keys if k in damaged})
         source = c.policy or c.params or ""
-        status = f"missing: {r.missing}" if r.missing else f"{done}/{planned} episodes"
+        status = f"missing: {r.missing}" if r.missing else f"{done}/{planned} episodes" + (
+            f" ({bad} damaged in the cache)" if bad else "")
         rows.append([c.label, _v(c.speed), METHOD_NAMES[c.method], source, status])
+    if damaged:
+        notes.append(f"{len(damaged)} cached episode record(s) are damaged and count as not run (results.json "
+                     "'damaged' says why); rerun the protocol without --report-only to run them again.")
     return Table("Controllers", "Every controller of the protocol and what ran.",
-                 ["Label", "v* (m/s)", "Method", "Source", "Status"], rows)
+                 ["Label", "v* (m/s)", "Method", "Source", "Status"], rows, notes)
 
 
-def all_tables(plan, groups) -> list[Table]:
+def all_tables(plan, groups, damaged: dict[str, str] | None = None) -> list[Table]:
     a, b = table6(plan, groups)
-    return [overview(plan, groups), missing_table(plan), table3(plan, groups), table4(plan, groups), table5(plan, groups), a, b,
-            table7(plan, groups), table8(plan, groups), table9(plan, groups)]
+    return [overview(plan, groups, damaged), missing_table(plan), table3(plan, groups), table4(plan, groups),
+            table5(plan, groups), a, b, table7(plan, groups), table8(plan, groups), table9(plan, groups)]
 
 
 # ------------------------------------------------------------------ rendering the report
@@ -379,14 +386,32 @@ def aggregates(plan, groups) -> dict:
             "missing": {r.label + f" @ {r.controller.speed:g}": r.missing for r in plan.controllers if r.missing}}
 
 
-def write_report(plan: Plan, out_dir, stats_text: str = "", render: bool = True) -> list[Path]:
+def write_report(plan: Plan, out_dir, stats_text: str = "", render: bool = True,
+                 state: CacheState | None = None) -> list[Path]:
+    """report.md, report.html and results.json from the verified records of the cache (`state`, a scan of it);
+    a damaged record counts as not run, and the overview says how many each controller has."""
     from .figures import write_protocol_figures
 
     out = Path(out_dir)
-    groups = collect(plan, out)
-    tables = all_tables(plan, groups)
+    if state is None:
+        state = Cache(out).scan(plan.episodes)
+    groups = collect(plan, out, state)
+    tables = all_tables(plan, groups, state.damaged)
     figures = write_protocol_figures(plan, groups, out, render=render)
+    results = aggregates(plan, groups)
+    results["damaged"] = dict(sorted(state.damaged.items()))
     written = [write_text_atomic(out / REPORT_MD, markdown(plan, tables, figures, stats_text)),
                write_text_atomic(out / REPORT_HTML, page(plan, tables, figures, out, stats_text)),
-               write_json_atomic(out / RESULTS_JSON, aggregates(plan, groups))]
+               write_json_atomic(out / RESULTS_JSON, results)]
     return written
+
+
+def output_problems(out_dir) -> list[str]:
+    """What stands where the report's files and folders go (a folder named report.html, a file named figures):
+    found before any episode runs, not after."""
+    out = Path(out_dir)
+    problems = [f"{out / name} is a folder; the report writes a file there"
+                for name in (REPORT_MD, REPORT_HTML, RESULTS_JSON) if (out / name).is_dir()]
+    problems += [f"{out / name} is not a folder; the report writes its {name} there"
+                 for name in (FIGURES, "videos", CACHE_FOLDER) if (out / name).exists() and not (out / name).is_dir()]
+    return problems

@@ -11,13 +11,15 @@ import multiprocessing as mp
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from reflexdsl.errors import UserError
 
-from .episodes import Cache, Episode, Plan, run_batch, run_one
+from .cache import Cache, CacheState
+from .episodes import Episode, Plan, run_batch, run_one
 
 DEFAULT_BATCH = 16  # episodes side by side in one worker's vector env
 
@@ -38,6 +40,7 @@ class RunStats:
     wall_s: float
     episode_s: list[float]  # each episode's own wall time (in its worker)
     errors: dict[str, str]  # key -> message, for episodes that could not run
+    damaged: dict[str, str] = field(default_factory=dict)  # key -> why its cached record was not used (run again)
 
 
 def run_safely(job: tuple[str, dict, str]) -> dict:
@@ -68,17 +71,52 @@ def run_batch_safely(batch: tuple[list[tuple[str, dict]], str, int]) -> list[dic
     return [r if r is not None else {"key": key, "error": message} for r, (key, _) in zip(results, jobs, strict=True)]
 
 
-def _init_worker() -> None:
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent: int, poll_s: float = 1.0) -> str:
+    """End this process when `parent` (the driver that started it) ends, however it ends (kill -9 included),
+    so no worker goes on writing into the cache of a run that is gone. On Linux the kernel sends SIGKILL
+    (prctl PR_SET_PDEATHSIG); elsewhere, or if that fails, a daemon thread looks at the parent pid every `poll_s`
+    seconds. Returns how ("prctl" or "watchdog")."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0:
+                if os.getppid() != parent:  # the driver ended before the call took effect
+                    os._exit(1)
+                return "prctl"
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
+    return "watchdog"
+
+
+def _init_worker(parent: int) -> None:
+    die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's: it stops the pool
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def run_plan(plan: Plan, out_dir, workers: int | None = None, backend: str = "local", progress: bool = True,
              on_result: Callable[[dict], None] | None = None, ray_address: str | None = None,
-             batch: int = DEFAULT_BATCH) -> RunStats:
+             batch: int = DEFAULT_BATCH, state: CacheState | None = None) -> RunStats:
+    """Run the plan's episodes the cache lacks (`state`: a scan of the cache, made here if not given); a damaged
+    record (see cache.py) is run again, and listed in the returned stats."""
     cache = Cache(out_dir)
+    cache.remove_stale()  # what a kill -9 of an earlier run left half-written
     unique = plan.unique()
-    todo = [e for e in unique if not cache.has(e.key)]
+    if state is None:
+        state = cache.scan(unique)
+    todo = [e for e in unique if e.key not in state.results]
     cached = len(unique) - len(todo)
     started = time.perf_counter()
     times: list[float] = []
@@ -116,7 +154,7 @@ def run_plan(plan: Plan, out_dir, workers: int | None = None, backend: str = "lo
                     done(result)
         else:
             context = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-            pool = context.Pool(workers, initializer=_init_worker, maxtasksperchild=None)
+            pool = context.Pool(workers, initializer=_init_worker, initargs=(os.getpid(),), maxtasksperchild=None)
             try:
                 for results in pool.imap_unordered(run_batch_safely, jobs, chunksize=1):
                     for result in results:
@@ -132,7 +170,8 @@ def run_plan(plan: Plan, out_dir, workers: int | None = None, backend: str = "lo
     finally:
         if bar is not None:
             bar.close()
-    return RunStats(len(unique), cached, len(times), time.perf_counter() - started, times, errors)
+    return RunStats(len(unique), cached, len(times), time.perf_counter() - started, times, errors,
+                    dict(state.damaged))
 
 
 def _order(episodes: list[Episode]) -> list[Episode]:
@@ -164,8 +203,12 @@ def _run_ray(jobs, workers: int, done, address: str | None) -> None:
     except ImportError as exc:
         raise UserError("the ray backend needs Ray", hint="pip install '.[ray]'", exit_code=2) from exc
     if not ray.is_initialized():
-        ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
-                 log_to_driver=False, configure_logging=False)
+        try:
+            ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                     log_to_driver=False, configure_logging=False)
+        except Exception as exc:  # Ray's own start-up failures (ConnectionError, RuntimeError, ...)
+            raise UserError(f"Ray did not start: {type(exc).__name__}: {str(exc).splitlines()[0][:300] if str(exc) else ''}",
+                            hint="use --backend local, or check the cluster (`ray status`)", exit_code=1) from None
     remote = ray.remote(num_cpus=1)(run_batch_safely)
     pending = [remote.remote(job) for job in jobs]
     try:

@@ -13,11 +13,23 @@ import math
 import re
 import tomllib
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from reflexdsl.errors import UserError
+from reflexdsl.fileio import MiB, read_input
+from reflexdsl.limits import (
+    MAX_DURATION_S,
+    MAX_POSITION_NOISE,
+    MAX_PUSH_N,
+    MAX_PUSH_TIME_S,
+    MAX_SEED,
+    MAX_SPEED_M_S,
+    MAX_STRENGTH,
+    MAX_VELOCITY_NOISE,
+    MIN_DURATION_S,
+)
 
 Method = Literal["residual", "e2e", "dep", "cmaes"]
 Experiment = Literal["nominal", "weakness", "push"]
@@ -27,9 +39,28 @@ METHOD_NAMES = {"e2e": "E2E-RL", "dep": "DEP-RL", "residual": "Residual-Reflex R
 METHOD_ORDER = ("e2e", "dep", "residual", "cmaes")
 POLICY_METHODS = {"residual": "residual", "e2e": "direct", "dep": "dep"}  # method -> the policy's mode
 
+# what a protocol may ask for, beyond the walker's own bounds (reflexdsl/limits.py): the sizes that the plan,
+# the report and its rendering allocate. The paper's protocol is 374 episodes, 9 filmstrip frames, 2 videos
+MAX_PROTOCOL_BYTES = 1 * MiB
+MAX_EPISODES = 100_000  # episodes of one protocol (each ~1 s of a core and a cached record of ~0.1-1 MB)
+MAX_STARTS = 10_000  # noisy starts of one condition
+MAX_FRAME_SIZE = (1280, 720)  # the model's offscreen buffer (envs/assets/h0918.xml, <global offwidth offheight>)
+MIN_FRAME_SIDE = 32
+MAX_FILMSTRIP_FRAMES = 40
+MAX_VIDEOS = 20
+MAX_FPS = 60
+MAX_LABEL, MAX_PATH, MAX_TEXT = 200, 4096, 100_000  # characters
+
+Speed = Annotated[float, Field(gt=0, le=MAX_SPEED_M_S, allow_inf_nan=False)]  # a target speed (m/s)
+Duration = Annotated[float, Field(ge=MIN_DURATION_S, le=MAX_DURATION_S, allow_inf_nan=False)]  # an episode (s)
+Time = Annotated[float, Field(ge=0, le=MAX_DURATION_S, allow_inf_nan=False)]  # a time in an episode (s)
+Label = Annotated[str, Field(min_length=1, max_length=MAX_LABEL)]
+PathText = Annotated[str, Field(min_length=1, max_length=MAX_PATH)]
+
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: TOML gives real types, so `duration_s = true` or `speed = "1.2"` is a mistake, not a number
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class Starts(_Strict):
@@ -37,23 +68,23 @@ class Starts(_Strict):
     starts with seeds first_seed, first_seed + 1, ... and the given initial-state noise."""
 
     nominal: bool = True
-    noisy: int = Field(0, ge=0)
-    first_seed: int = Field(1000, ge=0)
-    position_noise: float = Field(0.01, ge=0, allow_inf_nan=False)
-    velocity_noise: float = Field(0.05, ge=0, allow_inf_nan=False)
+    noisy: int = Field(0, ge=0, le=MAX_STARTS)
+    first_seed: int = Field(1000, ge=0, le=MAX_SEED)
+    position_noise: float = Field(0.01, ge=0, le=MAX_POSITION_NOISE, allow_inf_nan=False)
+    velocity_noise: float = Field(0.05, ge=0, le=MAX_VELOCITY_NOISE, allow_inf_nan=False)
     legs: Literal["right", "left", "random"] = "random"
 
 
 class Controller(_Strict):
     """A controller at one target speed: a CMA-ES parameter file (method "cmaes") or a trained policy folder."""
 
-    label: str = Field(min_length=1)
+    label: Label
     method: Method
-    speed: float = Field(gt=0, allow_inf_nan=False)
-    params: str | None = None
-    topology: str | None = None
-    policy: str | None = None
-    note: str | None = None  # said in the report when the controller is missing
+    speed: Speed
+    params: PathText | None = None
+    topology: PathText | None = None
+    policy: PathText | None = None
+    note: str | None = Field(None, max_length=MAX_TEXT)  # said in the report when the controller is missing
 
     @model_validator(mode="after")
     def _sources(self):
@@ -72,10 +103,10 @@ class Controller(_Strict):
 
 
 class PushSpec(_Strict):
-    force: float = Field(ge=0, allow_inf_nan=False)  # N, backward on the torso
-    start: float = Field(3.0, ge=0, allow_inf_nan=False)  # s
-    duration: float = Field(0.1, gt=0, allow_inf_nan=False)  # s
-    period: float | None = Field(None, gt=0, allow_inf_nan=False)  # s; repeat every `period`
+    force: float = Field(ge=0, le=MAX_PUSH_N, allow_inf_nan=False)  # N, backward on the torso
+    start: float = Field(3.0, ge=0, le=MAX_PUSH_TIME_S, allow_inf_nan=False)  # s
+    duration: float = Field(0.1, gt=0, le=MAX_PUSH_TIME_S, allow_inf_nan=False)  # s
+    period: float | None = Field(None, gt=0, le=MAX_PUSH_TIME_S, allow_inf_nan=False)  # s; repeat every `period`
 
     @model_validator(mode="after")
     def _period(self):
@@ -87,15 +118,15 @@ class PushSpec(_Strict):
 class Condition(_Strict):
     """One condition: muscle weakness and/or pushes, for the controllers it names (all by default)."""
 
-    name: str = Field(min_length=1)
+    name: Label
     experiment: Experiment = "nominal"
     weakness: dict[str, float] = Field(default_factory=dict)  # muscle (or stem for both legs) -> Fmax scale
-    pushes: list[PushSpec] = Field(default_factory=list)
-    level: float | None = Field(None, allow_inf_nan=False)  # the sweep's x value (e.g. 0.83); default: weakness
-    speeds: list[float] | None = None  # only controllers at these speeds
+    pushes: list[PushSpec] = Field(default_factory=list, max_length=100)
+    level: float | None = Field(None, gt=0, le=MAX_STRENGTH, allow_inf_nan=False)  # the sweep's x (e.g. 0.83)
+    speeds: list[Speed] | None = Field(None, max_length=100)  # only controllers at these speeds
     methods: list[Method] | None = None  # only controllers of these methods
-    noisy: int | None = Field(None, ge=0)  # override [starts].noisy for this condition
-    duration_s: float | None = Field(None, gt=0, allow_inf_nan=False)
+    noisy: int | None = Field(None, ge=0, le=MAX_STARTS)  # override [starts].noisy for this condition
+    duration_s: Duration | None = None
 
     @field_validator("weakness")
     @classmethod
@@ -105,8 +136,9 @@ class Condition(_Strict):
         for muscle, scale in value.items():
             if muscle not in MUSCLES and muscle not in MUSCLE_STEMS:
                 raise ValueError(f"unknown muscle {muscle!r}; muscles: {', '.join(MUSCLE_STEMS)} (+ _r/_l)")
-            if not (0.0 < scale <= 2.0) or not math.isfinite(scale):
-                raise ValueError(f"{muscle}: the strength scale must be in (0, 2] (1 = nominal), got {scale}")
+            if not (0.0 < scale <= MAX_STRENGTH) or not math.isfinite(scale):
+                raise ValueError(f"{muscle}: the strength scale must be in (0, {MAX_STRENGTH:g}] (1 = nominal), "
+                                 f"got {scale}")
         return value
 
     def sweep_level(self) -> float | None:
@@ -129,28 +161,39 @@ class Condition(_Strict):
 class Video(_Strict):
     """A side-by-side video of every controller at `speed` under one condition (the first `seconds`)."""
 
-    condition: str
-    speed: float = Field(1.2, gt=0)
-    seconds: float = Field(6.0, gt=0)
-    fps: int = Field(20, ge=1, le=60)
+    condition: Label
+    speed: Speed = 1.2
+    seconds: float = Field(6.0, gt=0, le=MAX_DURATION_S, allow_inf_nan=False)
+    fps: int = Field(20, ge=1, le=MAX_FPS)
 
 
 class Report(_Strict):
-    snapshot_speed: float = Field(1.2, gt=0)  # Fig. 9: controllers at this speed
-    filmstrip_condition: str | None = None  # Fig. 13: a push condition, frames at filmstrip_times
-    filmstrip_times: list[float] = Field(default_factory=lambda: [2.8, 3.05, 3.4, 3.8, 4.2, 4.6, 5.0, 5.5, 6.0])
-    videos: list[Video] = Field(default_factory=list)
-    frame_size: tuple[int, int] = (320, 400)  # width, height of a rendered frame (px)
+    snapshot_speed: Speed = 1.2  # Fig. 9: controllers at this speed
+    filmstrip_condition: Label | None = None  # Fig. 13: a push condition, frames at filmstrip_times
+    filmstrip_times: list[Time] = Field(default_factory=lambda: [2.8, 3.05, 3.4, 3.8, 4.2, 4.6, 5.0, 5.5, 6.0],
+                                        min_length=1, max_length=MAX_FILMSTRIP_FRAMES)
+    videos: list[Video] = Field(default_factory=list, max_length=MAX_VIDEOS)
+    # width, height of a rendered frame (px); a TOML array, hence a list
+    frame_size: list[int] = Field(default_factory=lambda: [320, 400], min_length=2, max_length=2)
+
+    @field_validator("frame_size")
+    @classmethod
+    def _frame_size(cls, value: list[int]) -> list[int]:
+        for side, size, most in zip(("width", "height"), value, MAX_FRAME_SIZE, strict=True):
+            if not MIN_FRAME_SIDE <= size <= most:
+                raise ValueError(f"the frame {side} must be in [{MIN_FRAME_SIDE}, {most}] px (the renderer's "
+                                 f"buffer is {MAX_FRAME_SIZE[0]} x {MAX_FRAME_SIZE[1]}), got {size}")
+        return value
 
 
 class Protocol(_Strict):
-    name: str = Field(min_length=1)
-    title: str = ""
-    description: str = ""
-    duration_s: float = Field(25.0, gt=0, allow_inf_nan=False)
+    name: Label
+    title: str = Field("", max_length=MAX_TEXT)
+    description: str = Field("", max_length=MAX_TEXT)
+    duration_s: Duration = 25.0
     starts: Starts = Starts()
-    controllers: list[Controller] = Field(min_length=1)
-    conditions: list[Condition] = Field(min_length=1)
+    controllers: list[Controller] = Field(min_length=1, max_length=1000)
+    conditions: list[Condition] = Field(min_length=1, max_length=10_000)
     report: Report = Report()
 
     @model_validator(mode="after")
@@ -174,6 +217,18 @@ class Protocol(_Strict):
         for ref in [self.report.filmstrip_condition, *(v.condition for v in self.report.videos)]:
             if ref is not None and ref not in names:
                 raise ValueError(f"report: no condition named {ref!r} (conditions: {', '.join(names)})")
+        total = 0
+        for cond in self.conditions:  # counted, not built: the plan is made only when it fits
+            noisy = self.starts.noisy if cond.noisy is None else cond.noisy
+            if noisy and self.starts.first_seed + noisy - 1 > MAX_SEED:
+                raise ValueError(f"condition {cond.name!r}: the seeds of its {noisy} noisy starts from "
+                                 f"{self.starts.first_seed} pass {MAX_SEED} (the largest seed)")
+            total += sum(self.applies(cond, c) for c in self.controllers) * (noisy + self.starts.nominal)
+        if total > MAX_EPISODES:
+            raise ValueError(f"{total} episodes: more than the {MAX_EPISODES} one protocol may run (fewer noisy "
+                             "starts, conditions or controllers)")
+        if total == 0:
+            raise ValueError("no episode to run: [starts] has nominal = false and no noisy starts")
         return self
 
     def condition(self, name: str) -> Condition:
@@ -187,23 +242,28 @@ class Protocol(_Strict):
 # ------------------------------------------------------------------ reading, with file:line errors
 def load_protocol(path: str | Path) -> Protocol:
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise UserError(f"{path}: no such protocol file", hint="see protocols/quick.toml", exit_code=1)
     if path.suffix != ".toml":
         raise UserError(f"{path}: a protocol file is TOML (.toml)", exit_code=1)
+    data = read_input(path, "protocol file", MAX_PROTOCOL_BYTES)  # a FIFO or a device is refused unread
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise UserError(f"{path}: not UTF-8 text (byte {exc.start})", hint="a protocol file is TOML in UTF-8",
                         exit_code=1) from None
-    except OSError as exc:
-        raise UserError(f"{path}: cannot be read ({exc.strerror})", exit_code=1) from None
     return parse_protocol(text, str(path))
 
 
 def parse_protocol(text: str, source: str = "<protocol>") -> Protocol:
+    """The protocol in TOML `text`; UserError (exit 1) listing each mistake as `source:line: field: message`."""
+    if not isinstance(text, str):
+        raise TypeError(f"parse_protocol takes the TOML text as a str, not {type(text).__name__} (a file: "
+                        "load_protocol(path))")
     try:
         data = tomllib.loads(text)
+    except RecursionError:
+        raise UserError(f"{source}: nested too deeply to be a protocol file", exit_code=1) from None
     except tomllib.TOMLDecodeError as exc:
         message = str(exc)
         match = re.search(r"\(at line (\d+), column \d+\)", message)

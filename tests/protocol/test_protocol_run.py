@@ -252,8 +252,9 @@ def test_batched_episodes_write_the_files_of_one_env_per_episode(tmp_path, monke
         one, many = outs[1] / "episodes" / name, outs[8] / "episodes" / name
         if name.endswith(".json"):
             a, b = json.loads(one.read_text()), json.loads(many.read_text())
-            for result in (a, b):
+            for result in (a, b):  # the digests cover the wall time and the .npz's zip timestamps
                 assert result.pop("wall_s") > 0 and result.pop("pid") > 0
+                assert len(result.pop("digest")) == len(result.pop("trajectory_sha256")) == 64
             assert a == b, name
             fell += a["fell"]
         else:
@@ -264,8 +265,6 @@ def test_batched_episodes_write_the_files_of_one_env_per_episode(tmp_path, monke
     assert fell >= 2  # the falling controller's nominal episodes end early
 
 
-def test_bad_batch_size(capsys):
-    from reflexdsl.cli import main
-
-    assert main(["protocol", "protocols/quick.toml", "--out", "/nonexistent/x", "--batch", "0"]) == 2
-    assert "--batch must be a whole number in [1, 1024], got 0" in capsys.readouterr().err
+def test_bad_batch_size(fails):
+    fails(["protocol", "protocols/quick.toml", "--out", "/nonexistent/x", "--batch", "0"], 2,
+          "argument --batch: must be a whole number between 1 and 1024, got 0")
