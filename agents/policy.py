@@ -1,8 +1,10 @@
-"""A trained policy, ready to act: `load_policy(RUN_DIR or checkpoint file) -> Policy`.
+"""A trained policy, ready to act: `load_policy(RUN_DIR, checkpoint file or shipped bundle) -> Policy`.
 
 `Policy.act` is the deterministic evaluation policy: the Gaussian's mean, mapped into the env's action
 space exactly as during training. For the walker that is the action `reflexdsl walk --policy` feeds to
-the env built from `Policy.config` (mode, topology, params, speed).
+the env built from `Policy.config` (mode, topology, params, speed). A shipped policy folder is a bundle
+(agents/bundle.py): its config's params is the bundle's own nominal copy, whatever its checkpoint recorded, and
+its topology is checked against the structure hash and residual slots it was trained on.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from .bundle import Bundle, find_bundle
 from .checkpoint import CheckpointError, list_checkpoints, load_checkpoint
 from .config import HyperParameters
 from .environments import ActionMap, EnvSpec
@@ -23,8 +26,9 @@ from .normalizer import ObservationNormalizer
 
 class Policy:
     def __init__(self, actor: GaussianActor, normalizer: ObservationNormalizer | None, action_map: ActionMap,
-                 spec: EnvSpec, step: int, source: Path):
+                 spec: EnvSpec, step: int, source: Path, bundle: Bundle | None = None):
         self.actor = actor.eval()
+        self.bundle = bundle  # the shipped bundle the policy came from (its nominal is spec.params), or None
         self.normalizer = normalizer
         self.action_map = action_map
         self.spec = spec
@@ -124,14 +128,24 @@ def resolve_checkpoint(path: str | Path) -> Path:
 
 
 def load_policy(path: str | Path) -> Policy:
-    """Load the deterministic policy from a run folder (its newest checkpoint) or a checkpoint file.
+    """Load the deterministic policy from a run folder (its newest checkpoint), a checkpoint file, or a shipped
+    bundle folder (its policy.ckpt) or a checkpoint inside one.
 
-    Raises CheckpointError (with a message for the user) for a missing, corrupt or foreign file, and for a
-    payload whose config or arrays are not what a policy of this version holds (check_policy_payload).
+    A bundle's policy runs on the bundle's nominal copy (`config["params"]`) and on its topology once that is
+    checked (structure hash, residual slots); a run folder's or a loose checkpoint's on the files its training
+    config names. Raises CheckpointError (with a message for the user) for a missing, corrupt or foreign file, for
+    a payload whose config or arrays are not what a policy of this version holds (check_policy_payload), and
+    BundleError (a CheckpointError) for a bundle whose manifest, nominal copy or topology does not match.
     """
-    file = resolve_checkpoint(path)
+    path = Path(path)
+    if not path.exists():
+        raise CheckpointError(f"no such policy file or run folder: {path}")
+    bundle = find_bundle(path)
+    file = bundle.checkpoint_path if bundle is not None and path.is_dir() else resolve_checkpoint(path)
     payload = load_checkpoint(file)
     hparams, spec = check_policy_payload(payload, file)
+    if bundle is not None:
+        spec = bundle_spec(bundle, spec)
     obs_dim, act_dim = payload["obs_dim"], payload["act_dim"]
     try:
         config = hparams.mpo
@@ -145,7 +159,17 @@ def load_policy(path: str | Path) -> Policy:
         action_map = ActionMap.from_dict(payload["action_map"])
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise CheckpointError(f"{file} does not hold a policy this version can read: {_first_line(exc)}") from None
-    return Policy(actor, normalizer, action_map, spec, payload["counters"]["steps"], file)
+    return Policy(actor, normalizer, action_map, spec, payload["counters"]["steps"], file, bundle)
+
+
+def bundle_spec(bundle: Bundle, spec: EnvSpec) -> EnvSpec:
+    """The env spec a bundle's checkpoint runs in: the bundle's topology (checked) and nominal copy."""
+    import dataclasses
+
+    if spec.mode not in ("residual", "direct", "dep"):
+        raise CheckpointError(f"{bundle.folder}: a bundle holds a walker policy, this one is a {spec.mode!r} policy")
+    topology = bundle.check_topology()
+    return dataclasses.replace(spec, topology=str(topology), params=str(bundle.nominal_path))
 
 
 MAX_DIM = 100_000  # observations or actions: far beyond any env here

@@ -16,7 +16,7 @@ from reflexdsl.agents.evaluation import run_episode
 from reflexdsl.envs import make
 
 ROOT = Path(__file__).resolve().parents[1]
-POLICY = ROOT / "policies" / "residual_h0918_rs2_speed1.2_v1"
+POLICY = ROOT / "policies" / "residual_h0918_rs2_speed1.2_plain"
 
 
 def walk(env, act) -> tuple[dict, np.ndarray]:

@@ -33,7 +33,7 @@ EXAMPLES = int(os.environ.get("REFLEXDSL_FUZZ_EXAMPLES", "25"))
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
 REPO = Path(__file__).resolve().parents[1]
 RS2 = str(REPO / "topologies" / "h0918_rs2.reflex")
-POLICY = REPO / "policies" / "residual_h0918_rs2_speed1.2_v1" / "policy.ckpt"
+POLICY = REPO / "policies" / "residual_h0918_rs2_speed1.2_plain" / "policy.ckpt"
 REFLEXDSL = str(Path(sys.executable).with_name("reflexdsl"))
 
 
@@ -131,7 +131,7 @@ def test_the_defaults_and_the_shipped_config_are_valid(repo_root):
 
     for mode in ("residual", "direct", "dep", "gym"):
         HyperParameters.for_mode(mode).validate()
-    doc = json.loads((repo_root / "policies/residual_h0918_rs2_speed1.2_v1/config.json").read_text())
+    doc = json.loads((repo_root / "policies/residual_h0918_rs2_speed1.2_plain/config.json").read_text())
     HyperParameters.from_dict(doc["hyperparameters"]).validate()
 
 

@@ -35,8 +35,10 @@ def register(subparsers) -> None:
                     "initial states (seeds 0..N-1 unless --first-seed; by default the starts it was trained on), scored by the residual-mode reward; print "
                     "survival, mean speed, speed error and return per episode and on average.",
         examples=EXAMPLES)
-    p.add_argument("policy", help="a training run directory or checkpoint from `reflexdsl train --mode residual`")
-    p.add_argument("--params", help="parameter file (default: the one the policy was trained with)")
+    p.add_argument("policy", help="a shipped policy folder (policies/NAME), or a training run directory or "
+                                   "checkpoint from `reflexdsl train --mode residual`")
+    p.add_argument("--params", help="parameter file (default: the one the policy was trained with: a shipped "
+                                    "folder's nominal.params.json)")
     p.add_argument("--speed", type=float, help="target speed, m/s (default: the policy's)")
     add_scenario_arguments(p)
     p.add_argument("--episodes", type=int, default=5, help="episodes per controller (default 5)")
@@ -160,6 +162,10 @@ def _residual_env(args, policy, episodes: int):
     Returns (env, the settings as recorded in --json)."""
     from reflexdsl.agents.comparison import comparison_setting
 
+    if args.params is not None:
+        from reflexdsl.agents.bundle import policy_params
+
+        policy_params(policy, str(args.policy), None, args.params)  # a note when a bundle runs on other values
     where = comparison_setting(policy.config, params=args.params, speed=args.speed, noise=args.noise, legs=args.legs)
     topology, params, legs = where["topology"], where["params"], where["legs"]
     args.speed, args.noise = where["speed"], where["noise"]

@@ -6,8 +6,8 @@
     reflexdsl train --steps 4000000 --resume --out runs/residual      # continue a run to 4e6 steps
     reflexdsl train --mode residual ... --init-from runs/residual --out runs/tuned   # fine-tune a trained policy
     reflexdsl train --config runs/residual/config.json --seed 2 --out runs/residual_seed2  # a recorded recipe again
-    reflexdsl train --config policies/residual_h0918_rs2_speed1.2_v1/config.json \
-        --init-from policies/residual_h0918_rs2_speed1.2_v1/stage1.ckpt --out runs/ft6_again   # the shipped stage 2
+    reflexdsl train --config policies/residual_h0918_rs2_speed1.2_plain/config.json \
+        --init-from policies/residual_h0918_rs2_speed1.2_plain/stage1.ckpt --out runs/ft6_again   # its stage 2
 
 A --config FILE is a run's config.json (or any part of one); a flag given on the command line overrides the
 file's value, --env-kwarg adds to its env_kwargs, --set to its hyperparameters.
@@ -186,6 +186,8 @@ def _fresh(args, out: Path):
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise UserError(f"run folder {out} already exists and is not empty",
                         hint="add --resume to continue it, or choose a new --out")
+    if args.init_from is not None and args.env_id is None:
+        _bundle_defaults(args)
     spec = _env_spec(args)
     hparams = HyperParameters.for_mode(spec.mode)
     for section, values in args.file_hyperparameters.items():  # the --config file's, then --set's
@@ -273,6 +275,21 @@ def _resume(args, out: Path):
         raise UserError(f"{path}: the training state does not load: {reason}", hint=hint, exit_code=1) from None
     print(f"resuming {out} from {path.name} (step {step})")
     return trainer
+
+
+def _bundle_defaults(args) -> None:
+    """--init-from a shipped bundle: the new run's topology and parameter file default to the bundle's (its
+    nominal copy), and the topology must have the structure and residual slots the policy was trained on."""
+    from reflexdsl.agents.bundle import find_bundle
+
+    if not Path(args.init_from).exists():
+        return  # _warm_start_source says so
+    bundle = find_bundle(args.init_from)  # a broken bundle: BundleError, exit 1
+    if bundle is None:
+        return
+    if args.params is None:
+        args.params = str(bundle.nominal_path)
+    args.topology = str(bundle.check_topology(args.topology))
 
 
 def _warm_start_source(given: str):

@@ -15,7 +15,7 @@ EXAMPLES = """examples:
   reflexdsl walk topologies/h0918_rs2.reflex --params topologies/h0918_rs2.speed1.2.params.json --speed 1.2
   reflexdsl walk topologies/h0918_rs2.reflex --params P.json --push 100 --push-start 3 --push-period 5
   reflexdsl walk topologies/h0918_rs2.reflex --params P.json --weakness soleus=0.83 --video out/weak.mp4
-  reflexdsl walk topologies/h0918_rs2.reflex --params P.json --policy policies/residual_h0918_rs2_speed1.2
+  reflexdsl walk topologies/h0918_rs2.reflex --policy policies/residual_h0918_rs2_speed1.2   # on its own nominal
 """
 
 
@@ -27,10 +27,12 @@ def register(subparsers) -> None:
         examples=EXAMPLES)
     p.add_argument("topology", nargs="?", default=str(DEFAULT_TOPOLOGY),
                    help=f"a .reflex topology file (default: the shipped {DEFAULT_TOPOLOGY.name})")
-    p.add_argument("--params", help="a parameter file from `reflexdsl optimize` (default: the topology's literals)")
+    p.add_argument("--params", help="a parameter file from `reflexdsl optimize` (default: the topology's literals; "
+                                     "with --policy, the policy's nominal)")
     p.add_argument("--speed", type=float, default=1.2, help="target speed, m/s (default 1.2)")
     add_scenario_arguments(p)
-    p.add_argument("--policy", help="a training run directory or checkpoint from `reflexdsl train`")
+    p.add_argument("--policy", help="a shipped policy folder (policies/NAME), a training run directory or a "
+                                     "checkpoint from `reflexdsl train`")
     p.add_argument("--residual", help="comma-separated parameter names to use as residual slots")
     p.add_argument("--zero-residual", action="store_true",
                    help="run the residual env with a = 0: the nominal controller, scored by the residual-mode "
@@ -71,6 +73,9 @@ def run(args) -> int:
         mode = {"residual": "residual", "direct": "direct", "dep": "direct"}.get(policy.mode)
         if mode is None:
             raise UserError(f"{args.policy}: a {policy.mode!r} policy cannot drive the walker", exit_code=1)
+        from reflexdsl.agents.bundle import policy_params
+
+        args.params = policy_params(policy, args.policy, args.topology, args.params)
     if args.zero_residual:
         if policy is not None:
             raise UserError("--zero-residual and --policy exclude each other")

@@ -72,18 +72,19 @@ def test_bad_inputs(runs, tmp_path, capsys, fails):
 
 
 def test_the_shipped_policy_folder_loads_and_walks(capsys):
-    """policies/residual_h0918_rs2_speed1.2 (a folder holding policy.ckpt) is accepted wherever a run folder is."""
+    """A shipped policy folder (a bundle holding policy.ckpt) is accepted wherever a run folder is, and walks on its
+    own nominal."""
     from reflexdsl.agents import load_policy
 
-    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2_v1"
+    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2_plain"
     policy = load_policy(shipped)
     assert policy.mode == "residual" and policy.act_dim == 4 and policy.source.name == "policy.ckpt"
-    assert main(["walk", TOPOLOGY, "--params", PARAMS, "--duration", "1", "--policy", str(shipped)]) == 0
+    assert main(["walk", TOPOLOGY, "--duration", "1", "--policy", str(shipped)]) == 0
     assert "(residual)" in capsys.readouterr().out
 
 
-# The shipped v1 policy from the nominal start (no noise, right leg in stance), 1 s: recorded 2026-12-22 on AMD EPYC
-# (2 CPUs), numpy 2 / torch 2.13.0 / mujoco 4.0.1, with `reflexdsl evaluate policies/residual_h0918_rs2_speed1.2_v1
+# The plain-nominal 1.2 m/s policy from the nominal start (no noise, right leg in stance), 1 s: recorded 2026-12-22 on
+# AMD EPYC (2 CPUs), numpy 2 / torch 2.13.0 / mujoco 4.0.1, with `reflexdsl evaluate policies/residual_h0918_rs2_speed1.2_plain
 # --episodes 1 --duration 1 --noise 0 0 --legs right --json F`. With the kernels shaken (OPENBLAS_CORETYPE=Nehalem
 # ATEN_CPU_CAPABILITY=default) the returns agree to 4e-16 and the speeds to 2e-15 (relative).
 ONE_SECOND = {"policy": {"return": 269.03029021673825, "speed": 1.3120768601169663},
@@ -103,7 +104,7 @@ def _nominal_start(shipped: Path, out: Path, *extra: str) -> dict:
 @pytest.mark.promise("short-horizon")
 def test_the_shipped_policy_reproduces_its_recorded_first_second(tmp_path, capsys):
     """1 s is too short for rounding to grow: return and speed equal the recorded ones to 1e-9 on any machine."""
-    got = _nominal_start(REPO / "policies" / "residual_h0918_rs2_speed1.2_v1", tmp_path / "one.json",
+    got = _nominal_start(REPO / "policies" / "residual_h0918_rs2_speed1.2_plain", tmp_path / "one.json",
                          "--duration", "1")["episodes"][0]
     for who, recorded in ONE_SECOND.items():
         assert got[who]["survived_s"] == 1.0 and not got[who]["fell"]
@@ -115,7 +116,7 @@ def test_the_shipped_policy_reproduces_its_recorded_first_second(tmp_path, capsy
 def test_the_shipped_policy_reproduces_its_recorded_nominal_start_result(tmp_path, capsys):
     """The 25 s walk from the nominal initial state, recorded in the shipped summary.json (on Intel), by outcome:
     both walk 25 s, the policy beats a = 0, return and speed error within the spread the last bit makes."""
-    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2_v1"
+    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2_plain"
     recorded = json.loads((shipped / "summary.json").read_text())
     recorded = next(v for k, v in recorded.items() if k.startswith("test_results"))["nominal_start"]
     got = _nominal_start(shipped, tmp_path / "nominal.json")["summary"]

@@ -414,7 +414,7 @@ def test_init_from_bad_inputs(short_run, tmp_path, capsys, fails):
 
 def test_init_from_the_shipped_walker_policy(tmp_path, capsys):
     """The way a user fine-tunes the shipped policy: a shipped policy folder starts a walker run with its weights."""
-    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2_v1"
+    shipped = REPO / "policies" / "residual_h0918_rs2_speed1.2_plain"
     out = tmp_path / "tuned"
     assert main(["train", "--mode", "residual", "--topology", TOPOLOGY, "--steps", "40", "--envs", "2",
                  "--eval-every", "0", "--no-tensorboard", "--set", "mpo.steps_before_batches=1000",

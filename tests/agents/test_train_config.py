@@ -30,7 +30,7 @@ def recipe(tmp_path: Path, data, name: str = "recipe.json") -> str:
 def test_the_shipped_config_round_trips(repo_root, tmp_path, capsys):
     """The shipped policy's stage 2 from its config.json, a few hundred steps: the run records the file's
     settings, but for the flags given (and the retired options, which it no longer names)."""
-    shipped = repo_root / "policies" / "residual_h0918_rs2_speed1.2_v1"
+    shipped = repo_root / "policies" / "residual_h0918_rs2_speed1.2_plain"
     config = json.loads((shipped / "config.json").read_text())
     stage1 = str(shipped / "stage1.ckpt")
     out = tmp_path / "again"

@@ -12,7 +12,7 @@ from reflexdsl.lang.backend.activity import active_share, sensor_rows, slot_auth
 
 RS2 = "topologies/h0918_rs2.reflex"
 GH2010 = "topologies/h0918_gh2010.reflex"
-RS2_12 = "topologies/h0918_rs2.speed1.2.v1.params.json"  # its a1 is silent
+RS2_12 = "policies/residual_h0918_rs2_speed1.2_plain/nominal.params.json"  # the plain 1.2 file: its a1 is silent
 
 
 def _random_record(kernel, steps, rng):

@@ -18,7 +18,7 @@ from reflexdsl.optimize.objective import (
 )
 
 TOPOLOGY = "topologies/h0918_rs2.reflex"
-PARAMS = "topologies/h0918_rs2.speed1.2.v1.params.json"  # a1 silent, a2 fragile
+PARAMS = "policies/residual_h0918_rs2_speed1.2_plain/nominal.params.json"  # the plain 1.2 file: a1 silent, a2 fragile
 
 
 def _with_slots(text: str, slots: dict[str, str]) -> str:
@@ -122,7 +122,7 @@ def test_slot_reach_term_sees_a_slot_clamped_under_the_output_floor(candidate):
 
 
 def test_slot_authority_term_charges_what_a2_moves_beyond_the_cap(candidate):
-    """On v1 a2 moves the stance iliopsoas by ~0.4 at a = ±0.5 (docs/RESULTS.md); the term is the excess over
+    """On the plain 1.2 file a2 moves the stance iliopsoas by ~0.4 at a = ±0.5 (docs/RESULTS.md); the term is the excess over
     `slot_authority_max`, the authorities recomputed from the episode's recorded inputs, and a lower gain and
     threshold (KL·L0 smaller) cost less."""
     from reflexdsl.lang.backend.activity import sensor_rows, slot_authority

@@ -41,7 +41,7 @@ params = "topologies/h0918_rs2.hyfydy.params.json"
 label = "Residual-Reflex RL"
 method = "residual"
 speed = 1.2
-policy = "policies/residual_h0918_rs2_speed1.2_v1"
+policy = "policies/residual_h0918_rs2_speed1.2_plain"
 
 [[controllers]]
 label = "Not trained"

@@ -28,7 +28,7 @@ params = "topologies/h0918_rs2.speed1.2.params.json"
 label = "RL"
 method = "residual"
 speed = 1.2
-policy = "policies/residual_h0918_rs2_speed1.2_v1"
+policy = "policies/residual_h0918_rs2_speed1.2_plain"
 
 [[conditions]]
 name = "nominal"

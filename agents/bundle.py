@@ -1,0 +1,230 @@
+"""A shipped policy is a bundle: one folder that holds everything the policy runs on (docs/NAMING.md).
+
+    policies/NAME/
+      bundle.json          the manifest below
+      policy.ckpt          the checkpoint (`reflexdsl train`); other *.ckpt of the folder (a first training stage)
+                           were trained on the same nominal
+      nominal.params.json  the nominal parameter file the policy was trained on: a copy, never replaced
+      config.json          the training recipe (`reflexdsl train --config`); its env.params names the copy
+      summary.json, eval.csv  what was measured
+
+bundle.json:
+
+    {"format": "reflexdsl.policy-bundle/1", "checkpoint": "policy.ckpt",
+     "nominal": "nominal.params.json", "nominal_sha256": HEX,
+     "topology": "topologies/h0918_rs2.reflex", "topology_hash": HEX,
+     "residual": {"slots": ["sw.hamstrings.KL", ...], "scale": 0.5}}
+
+The topology is named, not copied: every tunable value the policy's controller uses is in the nominal copy, and
+what the values mean (pathways, parameter names, bounds, delays: the structure hash, lang/model/fingerprint.py)
+and which parameters the actions move (the residual slots and their scale, which the structure hash leaves out)
+are recorded and checked each time the bundle is loaded. A topology whose structure or slots differ is refused
+(BundleError, exit 1) rather than run with a policy whose actions would mean something else; a nominal copy that
+is missing, edited (its sha256) or written for another structure is refused the same way. So shipping a better
+`topologies/*.params.json` changes nothing a bundle runs on, and a bundle never has to be renamed for it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .checkpoint import CheckpointError
+
+FORMAT = "reflexdsl.policy-bundle/1"
+MANIFEST = "bundle.json"
+NOMINAL = "nominal.params.json"
+CHECKPOINT = "policy.ckpt"
+MAX_MANIFEST_BYTES = 1 << 16
+
+
+class BundleError(CheckpointError):
+    """A bundle whose manifest, nominal copy or topology does not match (a bad input file: exit 1)."""
+
+
+@dataclass(frozen=True)
+class Bundle:
+    folder: Path
+    checkpoint: str
+    nominal: str
+    nominal_sha256: str
+    topology: str
+    topology_hash: str
+    residual_slots: tuple[str, ...]
+    residual_scale: float
+
+    @property
+    def nominal_path(self) -> Path:
+        return self.folder / self.nominal
+
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.folder / self.checkpoint
+
+    def topology_path(self) -> Path:
+        """The topology file: as named (from the working directory), else from the repository the bundle sits in
+        (policies/NAME/ -> the folder above policies/), else the installed shipped topology of that name."""
+        from reflexdsl.resources import TOPOLOGIES
+
+        named = Path(self.topology)
+        for candidate in (named, self.folder.resolve().parent.parent / named, TOPOLOGIES / named.name):
+            if candidate.is_file():
+                return candidate
+        raise BundleError(f"{self.folder}: the policy's topology {self.topology} is not here",
+                          hint="run from the repository the policy was shipped in")
+
+    def check_topology(self, topology: str | Path | None = None) -> Path:
+        """The topology file the policy runs on (`topology`, default the bundle's), after checking that its
+        structure hash and residual slots are the ones the policy was trained on; BundleError otherwise."""
+        import reflexdsl
+        from reflexdsl.lang.api import structure_hash
+
+        path = Path(topology) if topology is not None else self.topology_path()
+        try:
+            topo = reflexdsl.load(path)
+        except reflexdsl.ReflexError as exc:  # no such file, or not a valid topology
+            first = str(exc).strip().splitlines()
+            raise BundleError(f"the topology {path} for the policy in {self.folder} does not load: "
+                              f"{first[0][:300] if first else 'invalid'}") from None
+        got = structure_hash(topo)
+        if got != self.topology_hash:
+            raise BundleError(
+                f"{path} has structure hash {got[:12]}…, but the policy in {self.folder} was trained on "
+                f"{self.topology_hash[:12]}… ({self.topology}): its pathways, parameter names, bounds or delays "
+                f"changed since",
+                hint=f"restore the topology the policy was trained on (`git log -- {self.topology}`), or retrain: "
+                     f"reflexdsl train --config {self.folder / 'config.json'} --out RUN")
+        kernel = reflexdsl.compile(topo)
+        slots, scale = tuple(kernel.residual_params), float(kernel.residual_scale)
+        if slots != self.residual_slots or scale != self.residual_scale:
+            raise BundleError(
+                f"{path} declares the residual slots {', '.join(slots)} (scale {scale:g}), but the policy in "
+                f"{self.folder} was trained on {', '.join(self.residual_slots)} (scale {self.residual_scale:g})",
+                hint="its actions would move other parameters; restore the topology's residual block, or retrain")
+        return path
+
+
+def sha256_file(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def find_bundle(path: str | Path) -> Bundle | None:
+    """The bundle `path` belongs to (a bundle folder, or a checkpoint file inside one), read and checked; None
+    for anything else (a run folder, a checkpoint elsewhere)."""
+    path = Path(path)
+    folder = path if path.is_dir() else path.parent
+    if not (folder / MANIFEST).exists():
+        return None
+    return read_bundle(folder)
+
+
+def read_bundle(folder: str | Path) -> Bundle:
+    """The manifest of a bundle folder, checked against the folder's files: the nominal copy is there, is the
+    file the policy was trained on (sha256) and was written for the recorded structure. BundleError otherwise."""
+    folder = Path(folder)
+    manifest = folder / MANIFEST
+
+    def bad(problem: str, hint: str | None = None) -> BundleError:
+        return BundleError(f"{manifest}: {problem}",
+                           hint=hint or "a bundle folder is written by tools/ship_policy.py; do not edit its files")
+
+    try:
+        if manifest.stat().st_size > MAX_MANIFEST_BYTES:
+            raise bad(f"over {MAX_MANIFEST_BYTES} bytes; a manifest is a few lines")
+        doc = json.loads(manifest.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise bad(f"cannot be read: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise bad(f"is not JSON: {str(exc).splitlines()[0][:200]}") from None
+    if not isinstance(doc, dict):
+        raise bad("is not a JSON object")
+    if doc.get("format") != FORMAT:
+        raise bad(f"format must be {FORMAT!r}, got {doc.get('format')!r}")
+    fields: dict[str, Any] = {}
+    for key in ("checkpoint", "nominal", "nominal_sha256", "topology", "topology_hash"):
+        value = doc.get(key)
+        if not isinstance(value, str) or not value:
+            raise bad(f"{key} must be a non-empty string, got {value!r}")
+        fields[key] = value
+    for key in ("checkpoint", "nominal"):
+        if Path(fields[key]).name != fields[key]:
+            raise bad(f"{key} must name a file of the bundle folder, got {fields[key]!r}")
+    residual = doc.get("residual")
+    if not isinstance(residual, dict):
+        raise bad("residual must be an object with slots and scale")
+    slots, scale = residual.get("slots"), residual.get("scale")
+    if not isinstance(slots, list) or not all(isinstance(s, str) for s in slots):
+        raise bad("residual.slots must be a list of parameter names")
+    if isinstance(scale, bool) or not isinstance(scale, int | float):
+        raise bad(f"residual.scale must be a number, got {scale!r}")
+    bundle = Bundle(folder, residual_slots=tuple(slots), residual_scale=float(scale), **fields)
+    nominal = bundle.nominal_path
+    if not nominal.is_file():
+        raise bad(f"the nominal parameter file {bundle.nominal} the policy was trained on is not in {folder}",
+                  hint="restore it from git (`git checkout -- FILE`); the policy runs on no other file")
+    if sha256_file(nominal) != bundle.nominal_sha256:
+        raise bad(f"{nominal} is not the file the policy was trained on (its sha256 differs from the recorded "
+                  f"{bundle.nominal_sha256[:12]}…)",
+                  hint="restore it from git; to try the policy on other values, pass them with --params instead")
+    try:
+        recorded = json.loads(nominal.read_text(encoding="utf-8")).get("topology_hash")
+    except (OSError, ValueError, AttributeError):
+        recorded = None
+    if recorded != bundle.topology_hash:
+        raise bad(f"{nominal} was written for topology_hash {str(recorded)[:12]}…, the manifest records "
+                  f"{bundle.topology_hash[:12]}…")
+    if not bundle.checkpoint_path.is_file():
+        raise bad(f"its checkpoint {bundle.checkpoint} is not in {folder}")
+    return bundle
+
+
+def write_bundle(folder: str | Path, params: str | Path, topology: str | Path, *, topology_name: str | None = None,
+                 checkpoint: str = CHECKPOINT) -> Bundle:
+    """Make `folder` (holding `checkpoint`) a bundle: copy `params` in as nominal.params.json and write the
+    manifest for `topology` (recorded as `topology_name`, default the path as given). The parameter file must be
+    valid for the topology (ReflexError otherwise). Returns the bundle, read back."""
+    import reflexdsl
+    from reflexdsl.fileio import write_json_atomic
+    from reflexdsl.lang.api import structure_hash
+
+    folder = Path(folder)
+    topo = reflexdsl.load(topology)
+    reflexdsl.read_params(params, topo)  # E701-E705 for a file of another topology or structure
+    kernel = reflexdsl.compile(topo)
+    target = folder / NOMINAL
+    if Path(params).resolve() != target.resolve():
+        shutil.copyfile(params, target)
+    write_json_atomic(folder / MANIFEST, {
+        "format": FORMAT, "checkpoint": checkpoint, "nominal": NOMINAL, "nominal_sha256": sha256_file(target),
+        "topology": str(topology_name or topology), "topology_hash": structure_hash(topo),
+        "residual": {"slots": list(kernel.residual_params), "scale": float(kernel.residual_scale)}})
+    return read_bundle(folder)
+
+
+def policy_params(policy, path: str, topology: str | Path | None, params: str | None) -> str | None:
+    """The parameter file a command runs `policy` (loaded from `path`) on: `params` if given, else the policy's
+    own (a bundle's nominal copy, a run's training file; UserError, exit 1, when that file is not here). For a
+    bundle, a given `topology` must have the structure and residual slots it was trained on (BundleError), and a
+    `params` whose values differ from its nominal copy runs as asked, with a note on stderr: every recorded
+    result of the bundle is on its nominal."""
+    import sys
+
+    from reflexdsl.errors import UserError
+
+    bundle = getattr(policy, "bundle", None)
+    if bundle is not None and topology is not None:
+        bundle.check_topology(topology)
+    if params is None:
+        params = policy.config.get("params")
+        if params is not None and not Path(params).is_file():
+            raise UserError(f"{params}: the policy's parameter file is not here",
+                            hint="run from the directory it was trained in, or give --params", exit_code=1)
+        return params
+    if bundle is not None and Path(params).is_file() and sha256_file(Path(params)) != bundle.nominal_sha256:
+        print(f"note: {params} is not the nominal {path} was trained on ({bundle.nominal_path}); the policy runs "
+              f"on {params} as asked", file=sys.stderr)
+    return params

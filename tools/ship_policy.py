@@ -1,0 +1,66 @@
+"""Ship a trained policy as a bundle (docs/NAMING.md, agents/bundle.py), or make a policy folder one.
+
+    python tools/ship_policy.py policies/residual_h0918_rs2_speed1.2 --params topologies/h0918_rs2.speed1.2.params.json \\
+        --checkpoint runs/R4/checkpoints/step_000000060000.ckpt --config runs/R4/config.json --eval runs/R4/eval.csv
+    python tools/ship_policy.py policies/NAME --params FILE      # an existing folder holding policy.ckpt
+
+It copies the checkpoint, recipe and evaluations in (when given), copies the nominal parameter file in as
+nominal.params.json, writes bundle.json (the copy's sha256, the topology's structure hash and residual slots), and
+points the recipe's env.params (config.json and every *_config.json) and the stored env of every checkpoint of the
+folder at the copy (`policies/NAME/nominal.params.json`; the weights, counters and everything else are unchanged),
+so that `reflexdsl train --config policies/NAME/config.json` retrains on the same values. Write summary.json
+yourself: what was measured, with the commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("folder", help="the bundle folder, policies/<method>_<topology>_speed<v>[_<variant>]")
+    p.add_argument("--params", required=True, help="the nominal parameter file the policy was trained on")
+    p.add_argument("--topology", default="topologies/h0918_rs2.reflex", help="its topology (the shipped name)")
+    p.add_argument("--checkpoint", help="the chosen checkpoint, copied in as policy.ckpt")
+    p.add_argument("--config", help="the run's config.json, copied in")
+    p.add_argument("--eval", help="the run's eval.csv, copied in")
+    args = p.parse_args(argv)
+
+    from reflexdsl.agents.bundle import NOMINAL, write_bundle
+    from reflexdsl.agents.checkpoint import load_checkpoint, save_checkpoint
+    from reflexdsl.fileio import write_text_atomic
+
+    folder = Path(args.folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for given, name in ((args.checkpoint, "policy.ckpt"), (args.config, "config.json"), (args.eval, "eval.csv")):
+        if given:
+            shutil.copyfile(given, folder / name)
+    bundle = write_bundle(folder, args.params, args.topology)
+    nominal = (folder / NOMINAL).as_posix()
+    for recipe in sorted(folder.glob("*config.json")):
+        doc = json.loads(recipe.read_text())
+        if doc.get("env", {}).get("params") != nominal:
+            doc["env"]["params"] = nominal
+            write_text_atomic(recipe, json.dumps(doc, indent=2) + "\n")
+            print(f"{recipe}: env.params -> {nominal}")
+    for ckpt in sorted(folder.glob("*.ckpt")):
+        payload = load_checkpoint(ckpt)
+        if payload["env"].get("params") != nominal:
+            payload["env"]["params"] = nominal
+            save_checkpoint(ckpt, payload)
+            print(f"{ckpt}: env.params -> {nominal}")
+    print(f"{folder}: bundle of {bundle.checkpoint} on {nominal} ({bundle.topology}, structure "
+          f"{bundle.topology_hash[:12]}…, slots {', '.join(bundle.residual_slots)})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
