@@ -23,9 +23,12 @@ import numpy as np
 import torch
 
 from reflexdsl.errors import UserError
-from reflexdsl.fileio import atomic_write
+from reflexdsl.fileio import atomic_write, read_input
 
 MAGIC = b"reflexdsl-checkpoint 1\n"
+# a checkpoint with its replay buffer (--save-replay) of mpo.replay_size <= 1e7 walker transitions is ~10 GB;
+# no regular file larger is one of ours
+MAX_CHECKPOINT_BYTES = 32 << 30
 SUFFIX = ".ckpt"
 NAME = re.compile(r"^step_(\d+)\.ckpt$")
 NDARRAY = "__ndarray__"
@@ -67,10 +70,10 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> Path:
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise CheckpointError(f"cannot read checkpoint {path}: {exc.strerror}") from None
+    try:  # a FIFO or a device (/dev/zero) is refused unread: a read would wait forever or never end
+        raw = read_input(path, "checkpoint", MAX_CHECKPOINT_BYTES)
+    except UserError as exc:
+        raise CheckpointError(exc.message) from None
     if not raw.startswith(MAGIC):
         raise CheckpointError(f"{path} is not a reflexdsl checkpoint (no header)")
     header_end = raw.find(b"\n", len(MAGIC))

@@ -11,16 +11,21 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import json
+import math
 import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from reflexdsl.errors import UserError
+from reflexdsl.fileio import MiB, read_input
+
 from .config import MODES, RETIRED_MPO_OPTIONS, SCHEDULES, DEPConfig, MPOConfig
 from .environments import EnvSpec
 
 VECTORIZATIONS = ("sync", "async", "batch")
+MAX_RECIPE_BYTES = 1 * MiB  # a run's config.json is ~3 KB
 SECTIONS = ("env", "hyperparameters", "options", "versions")
 
 
@@ -39,14 +44,18 @@ def read_recipe(path: str | Path) -> Recipe:
     from .trainer import RunOptions  # (torch loads here: a recipe is read only to train)
 
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{path}: no such training config") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    if not path.exists():
+        raise ValueError(f"{path}: no such training config")
+    try:  # a FIFO or a device (/dev/zero) is refused unread
+        data = json.loads(read_input(path, "training config", MAX_RECIPE_BYTES).decode("utf-8"))
+    except UserError as exc:
+        raise ValueError(exc.message.removeprefix("training config ")) from None
+    except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: cannot be read ({exc})") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not JSON: {exc}") from None
+    except ValueError as exc:  # JSONDecodeError, and Python's limit on an integer's digits
+        raise ValueError(f"{path}: not JSON: {str(exc)[:300]}") from None
+    except RecursionError:
+        raise ValueError(f"{path}: nested too deeply to be a training config") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path}: a training config is a JSON object with sections {', '.join(SECTIONS)}")
     _known(data, SECTIONS, "", path)
@@ -74,7 +83,7 @@ def read_recipe(path: str | Path) -> Recipe:
 def _section(data: dict, name: str, path: Path, prefix: str = "") -> dict:
     value = data.get(name, {})
     if not isinstance(value, dict):
-        raise ValueError(f"{path}: {prefix}{name} must be a JSON object, got {value!r}")
+        raise ValueError(f"{path}: {prefix}{name} must be a JSON object, got {_shown(value)}")
     return value
 
 
@@ -108,20 +117,25 @@ def _typed(value: Any, hint: Any, where: str) -> Any:
     ok = {bool: isinstance(value, bool), str: isinstance(value, str),
           int: (isinstance(value, int) and not isinstance(value, bool))
           or (isinstance(value, float) and value.is_integer()),  # 2e5 is a JSON float
-          float: isinstance(value, int | float) and not isinstance(value, bool)}
+          float: isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)}
     if hint in ok:
         if not ok[hint]:
-            raise ValueError(f"{where} must be {_NAMES[hint]}, got {value!r}")
+            raise ValueError(f"{where} must be {_NAMES[hint]}, got {_shown(value)}")
         return float(value) if hint is float else int(value) if hint is int else value
     if origin is tuple:
         if not isinstance(value, list | tuple):
-            raise ValueError(f"{where} must be a list, got {value!r}")
+            raise ValueError(f"{where} must be a list, got {_shown(value)}")
         return tuple(_typed(item, args[0], f"{where}[{i}]") for i, item in enumerate(value))
     if origin is dict:
         if not isinstance(value, dict):
-            raise ValueError(f"{where} must be a JSON object, got {value!r}")
+            raise ValueError(f"{where} must be a JSON object, got {_shown(value)}")
         return value
     raise TypeError(f"{where}: no check for the annotation {hint!r}")  # a new field type: extend _typed
 
 
 _NAMES = {bool: "true or false", str: "a string", int: "a whole number", float: "a number"}
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else f"{text[:40]}…({len(text)} characters)"

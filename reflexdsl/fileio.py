@@ -109,14 +109,17 @@ def read_input(path: str | os.PathLike, what: str, max_bytes: int) -> bytes:
     """The bytes of a file the user named, after `input_file`; never more than `max_bytes` are read (a file
     that grows while it is read is refused, not followed)."""
     p = input_file(path, what, max_bytes)
+    chunks, total = [], 0
     try:
         with open(p, "rb") as handle:
-            data = handle.read(max_bytes + 1)
+            while chunk := handle.read(min(1 << 26, max_bytes + 1 - total)):
+                chunks.append(chunk)
+                total += len(chunk)
+                if total > max_bytes:
+                    raise UserError(f"{what} {p}: more than {max_bytes / MiB:g} MiB; it is not read", exit_code=1)
     except OSError as exc:
         raise UserError(f"{what} {p}: cannot be read ({exc.strerror or exc})", exit_code=1) from None
-    if len(data) > max_bytes:
-        raise UserError(f"{what} {p}: more than {max_bytes / MiB:g} MiB; it is not read", exit_code=1)
-    return data
+    return b"".join(chunks)
 
 
 def folder_takes_files(folder: str | os.PathLike) -> str | None:

@@ -14,6 +14,7 @@ import numbers
 
 MAX_SEED = 2**32 - 1  # numpy's SeedSequence, torch and MuJoCo all take this range
 MIN_DT_S, MAX_DT_S = 1e-4, 0.1  # the reflex control step (s)
+MAX_KERNEL_ENVS = 65_536  # envs of one compiled kernel: its ring buffers grow with them (~50 KB per env)
 MAX_SPEED_M_S = 3.0  # target speed (m/s): beyond a walking human's range with margin (running starts at ~2.5)
 # an episode's length (s): one env step (25 ms) to 10 minutes; a recorded walk keeps 200 rows per second
 MIN_DURATION_S, MAX_DURATION_S = 0.025, 600.0

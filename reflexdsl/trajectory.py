@@ -27,6 +27,10 @@ import numpy as np
 
 from reflexdsl.errors import UserError
 from reflexdsl.fileio import atomic_write as _atomic_write
+from reflexdsl.fileio import input_file
+
+# a recording of the longest walk (600 s, 5-ms rows of ~100 columns) is ~100 MB as .sto text or unpacked .npz
+MAX_TRAJECTORY_BYTES = 512 << 20
 
 COORDINATES = (
     "pelvis_tilt", "pelvis_tx", "pelvis_ty",
@@ -116,6 +120,7 @@ class Trajectory:
         path = Path(path)
         if not path.exists():
             raise UserError(f"{path}: no such file", exit_code=1)
+        input_file(path, "trajectory", MAX_TRAJECTORY_BYTES)  # a FIFO or a device is refused unread
         try:
             if path.suffix == ".npz":
                 traj = cls._load_npz(path)
@@ -132,6 +137,12 @@ class Trajectory:
 
     @classmethod
     def _load_npz(cls, path: Path) -> Trajectory:
+        import zipfile
+
+        with zipfile.ZipFile(path) as archive:  # np.load would unpack a member of any size
+            if sum(info.file_size for info in archive.infolist()) > MAX_TRAJECTORY_BYTES:
+                raise UserError(f"{path}: unpacks to more than {MAX_TRAJECTORY_BYTES >> 20} MiB; not a recording",
+                                exit_code=1)
         with np.load(path, allow_pickle=False) as z:
             names = [str(n) for n in z["column_names"]]
             data = z["data"]

@@ -55,7 +55,7 @@ def run(args) -> int:
     options.check("--dt", args.dt, options.dt)  # finite, 0.1 ms to 100 ms: the history a delay needs stays small
     if args.n_envs < 1:
         raise UserError(f"--n-envs must be at least 1, not {args.n_envs}")
-    options.check("--n-envs", args.n_envs, options.whole(1, 65536))
+    options.check("--n-envs", args.n_envs, options.whole(1, options.MAX_KERNEL_ENVS))
     options.output_path(args.out, "--out")
     topo = load(args.file)
     if args.dump_after is not None:

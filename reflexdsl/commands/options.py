@@ -15,7 +15,7 @@ from pathlib import Path
 from reflexdsl import limits
 from reflexdsl.errors import UserError
 from reflexdsl.fileio import folder_takes_files
-from reflexdsl.limits import MAX_DT_S, MAX_SEED, MIN_DT_S  # noqa: F401 (re-exported: commands name them here)
+from reflexdsl.limits import MAX_DT_S, MAX_KERNEL_ENVS, MAX_SEED, MIN_DT_S  # noqa: F401 (commands name them here)
 
 
 def real(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False, what: str = "a number"):

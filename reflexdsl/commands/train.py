@@ -19,13 +19,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import difflib
 import json
 import math
 import signal
 import sys
 from pathlib import Path
 
-from reflexdsl.agents.config import SCHEDULES, WALKER_MODES
+from reflexdsl.agents.config import MAX_STEPS, SCHEDULES, WALKER_MODES
 from reflexdsl.errors import UserError
 from reflexdsl.fileio import _TEMPORARY
 from reflexdsl.resources import DEFAULT_TOPOLOGY
@@ -117,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
                             hint="drop one of them")
         _apply_recipe(args)
     options.check_all(args, {"--seed": options.seed})
+    options.output_path(out, "--out", folder=True)  # before any env is built: a file there, or /proc, is refused
     if args.steps is None:
         raise UserError("--steps is required", hint="e.g. --steps 2e6, or a --config whose options give steps")
     if args.resume:
@@ -159,6 +161,7 @@ def _apply_recipe(args) -> None:
         recipe = read_recipe(args.config)
     except ValueError as exc:
         raise UserError(f"--config {exc}", hint="a training config is a run's config.json", exit_code=1) from None
+    _check_recipe(args.config, recipe, args.mode)
     for name, dest in RECIPE_OPTION_FLAGS.items():
         if name in recipe.options and getattr(args, dest) is None:
             setattr(args, dest, recipe.options[name])
@@ -173,6 +176,54 @@ def _apply_recipe(args) -> None:
                 setattr(args, name, env.get(name))
         args.file_env_kwargs = env.get("env_kwargs", {})
     args.file_hyperparameters = recipe.hyperparameters
+
+
+# RunOptions field -> the type of the flag it stands for: a recipe's value has the flag's range
+RECIPE_OPTION_TYPES = {"steps": "_count", "n_envs": "_positive", "seed": "seed", "eval_every": "_count0",
+                       "eval_episodes": "_positive", "checkpoint_every": "_count", "keep_checkpoints": "_count0",
+                       "log_every": "_count"}
+
+
+def _check_recipe(path: str, recipe, mode: str | None) -> None:
+    """A --config file's values, checked as the flags and --set values they stand for are, and blamed on the file
+    and the key (exit 1): run options by the flag's type, hyperparameters by HyperParameters.validate, the env by
+    check_spec with the walker's speed range."""
+    from reflexdsl.agents.config import HyperParameters
+    from reflexdsl.agents.environments import EnvSpec, check_spec
+
+    def bad(key: str, problem: str) -> UserError:
+        return UserError(f"--config {path}: {key} {problem}".rstrip(), hint="a recipe's value has the range of the flag "
+                         "or hyperparameter it stands for", exit_code=1)
+
+    for name, value in recipe.options.items():
+        kind = RECIPE_OPTION_TYPES.get(name)
+        if kind is None or value is None:
+            continue
+        parse = options.seed if kind == "seed" else globals()[kind]
+        try:
+            parse(str(value))
+        except argparse.ArgumentTypeError as exc:
+            raise bad(f"options.{name}", str(exc)) from None
+    env = recipe.env
+    file_mode = env.get("mode") or mode or "residual"
+    hparams = HyperParameters.for_mode(file_mode)
+    try:
+        for section, values in recipe.hyperparameters.items():
+            setattr(hparams, section, dataclasses.replace(getattr(hparams, section), **values))
+        hparams.validate()
+    except (TypeError, ValueError) as exc:
+        raise bad(f"hyperparameters.{exc}", "") from None
+    if "speed" in env:
+        try:
+            options.speed(repr(env["speed"]))
+        except argparse.ArgumentTypeError as exc:
+            raise bad("env.speed", str(exc)) from None
+    try:
+        check_spec(EnvSpec(mode=file_mode, env_id=env.get("env_id") or ("?" if file_mode == "gym" else None),
+                           topology=env.get("topology"), params=env.get("params"), speed=env.get("speed", 1.2),
+                           env_kwargs=env.get("env_kwargs", {})))
+    except ValueError as exc:
+        raise bad("env", str(exc)) from None
 
 
 def _fresh(args, out: Path):
@@ -335,7 +386,9 @@ def _env_spec(args):
             if value is not None:
                 raise UserError(f"{flag} is a walker option; it does not apply to --env-id {args.env_id}")
         _check_gym_id(args.env_id)
-        return EnvSpec(mode="gym", env_id=args.env_id, env_kwargs={**args.file_env_kwargs, **_env_kwargs(args.env_kwargs)})
+        kwargs = {**args.file_env_kwargs, **_env_kwargs(args.env_kwargs)}
+        _check_gym_kwargs(args.env_id, kwargs)
+        return EnvSpec(mode="gym", env_id=args.env_id, env_kwargs=kwargs)
     if args.mode is None:
         raise UserError("choose what to train: --mode residual|direct|dep (the walker) or --env-id ID "
                         "(a Gymnasium env)")
@@ -347,6 +400,7 @@ def _env_spec(args):
     speed = 1.2 if args.speed is None else args.speed
     if not speed > 0:
         raise UserError(f"--speed must be a positive speed in m/s, got {speed}")
+    options.check("--speed", speed, options.speed)
     return EnvSpec(mode=args.mode, topology=topology, params=args.params, speed=speed,
                    env_kwargs={**args.file_env_kwargs, **_env_kwargs(args.env_kwargs)})
 
@@ -377,6 +431,61 @@ def _check_gym_id(env_id: str) -> None:
         raise UserError(f"--env-id {env_id}: {exc}", hint="e.g. Pendulum-v1, MountainCarContinuous-v0") from None
 
 
+# what gym.make itself takes besides the env's own arguments
+GYM_MAKE_ARGUMENTS = {"max_episode_steps": int, "disable_env_checker": bool}
+
+
+def _check_gym_kwargs(env_id: str, kwargs: dict) -> None:
+    """--env-kwarg values for a Gymnasium env, against its constructor's signature (exit 2 before any env is
+    built): a name it has (or gym.make's own), and a value of its default's kind (a number for g=10.0), a
+    render_mode it lists. An env whose constructor takes **kwargs accepts any name."""
+    import inspect
+
+    import gymnasium as gym
+
+    spec = gym.spec(env_id)
+    try:
+        creator = gym.envs.registration.load_env_creator(spec.entry_point) if isinstance(spec.entry_point, str) \
+            else spec.entry_point
+        parameters = inspect.signature(creator).parameters
+    except (ImportError, AttributeError, TypeError, ValueError):
+        return  # not inspectable here: gym.make's own error stands
+    open_ended = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values())
+    metadata = getattr(creator, "metadata", {}) or {}
+    for name, value in kwargs.items():
+        shown = repr(value) if len(repr(value)) <= 60 else f"{repr(value)[:40]}…"
+        if name in GYM_MAKE_ARGUMENTS:
+            kind = GYM_MAKE_ARGUMENTS[name]
+            if value is not None and not (isinstance(value, kind) and (kind is bool or not isinstance(value, bool))):
+                raise UserError(f"--env-kwarg {name}: gym.make takes {kind.__name__}, got {shown}")
+            continue
+        parameter = parameters.get(name)
+        if parameter is None or parameter.kind in (inspect.Parameter.VAR_POSITIONAL, inspect.Parameter.VAR_KEYWORD):
+            if open_ended:
+                continue
+            known = [n for n, p in parameters.items() if p.kind is not inspect.Parameter.VAR_POSITIONAL
+                     and n != "self"] + list(GYM_MAKE_ARGUMENTS)
+            close = difflib.get_close_matches(name, known, n=1)
+            raise UserError(f"--env-kwarg {name}: unexpected keyword argument {name!r} for {env_id}",
+                            hint="check the --env-kwarg values; " + (f"did you mean {close[0]}?" if close
+                                                                     else f"it takes {', '.join(known)}"))
+        default = parameter.default
+        if name == "render_mode":
+            modes = metadata.get("render_modes", [])
+            if value is not None and value not in modes:
+                raise UserError(f"--env-kwarg render_mode: {env_id} renders {', '.join(map(repr, modes)) or 'nothing'}, "
+                                f"not {shown}")
+        elif isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise UserError(f"--env-kwarg {name}: {env_id} takes true or false (default {default}), got {shown}")
+        elif isinstance(default, int | float):
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise UserError(f"--env-kwarg {name}: {env_id} takes a finite number (default {default!r}), "
+                                f"got {shown}")
+        elif isinstance(default, str) and not isinstance(value, str):
+            raise UserError(f"--env-kwarg {name}: {env_id} takes a string (default {default!r}), got {shown}")
+
+
 def _make_trainer(out: Path, spec, hparams, options):
     """Build (and reset once, in this process) one env first, so that a bad env option is reported as a
     message before any worker process starts or any file is written."""
@@ -390,12 +499,16 @@ def _make_trainer(out: Path, spec, hparams, options):
         probe = make_env(spec)
         try:
             probe.reset(seed=options.seed)
+            if spec.mode == "gym":  # an env argument of the right kind can still break a step
+                probe.action_space.seed(options.seed)
+                probe.step(probe.action_space.sample())
         finally:
             probe.close()
         return Trainer(out, spec, hparams, options)
-    except (ValueError, TypeError) as exc:  # spaces MPO cannot handle, or a bad --env-kwarg
+    except (ValueError, TypeError, AttributeError) as exc:  # spaces MPO cannot handle, or a bad --env-kwarg
         hint = "check the --env-kwarg values" if spec.env_kwargs else None
-        raise UserError(f"{spec.describe()}: {exc}", hint=hint) from None
+        raise UserError(f"{spec.describe()}: {str(exc).splitlines()[0][:500] if str(exc) else type(exc).__name__}",
+                        hint=hint) from None
     except gym.error.DependencyNotInstalled as exc:
         raise UserError(f"{spec.describe()}: {exc}", exit_code=1) from None
 
@@ -428,11 +541,16 @@ def _default(value, fallback):
     return fallback if value is None else value
 
 
+MAX_ENVS = 1024  # parallel envs, evaluation episodes, threads: each env is a MuJoCo model in memory
+
+
 def _count(text: str) -> int:
-    """A positive whole number; accepts 2e6."""
+    """A positive whole number of steps, at most MAX_STEPS; accepts 2e6."""
     value = _number(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be a positive whole number, got {text}")
+    if value > MAX_STEPS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_STEPS:.0e} steps, got {text}")
     return value
 
 
@@ -440,11 +558,16 @@ def _count0(text: str) -> int:
     value = _number(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be zero or a positive whole number, got {text}")
+    if value > MAX_STEPS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_STEPS:.0e}, got {text}")
     return value
 
 
 def _positive(text: str) -> int:
-    return _count(text)
+    value = _count(text)
+    if value > MAX_ENVS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_ENVS}, got {text}")
+    return value
 
 
 def _number(text: str) -> int:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 import os
 import stat
 from pathlib import Path
@@ -15,6 +17,8 @@ from reflexdsl.lang.frontend.syntax import normalize_source, parse
 from reflexdsl.lang.model.fingerprint import structure_hash as _structure_hash
 from reflexdsl.lang.model.topology import Topology
 from reflexdsl.lang.passes.pipeline import resolve
+from reflexdsl.limits import MAX_KERNEL_ENVS
+from reflexdsl.limits import number as check_number
 
 MAX_SOURCE_BYTES = 1 << 20  # a larger .reflex file is refused (E100) before it is read (1 MiB: ~30 000 pathways, ~15 s)
 
@@ -65,7 +69,13 @@ def analyse(text: str, filename: str = "<string>") -> tuple[Topology | None, lis
 
 def loads(text: str, filename: str = "<string>") -> Topology:
     """A checked `Topology` from source text; raises ReflexError listing every diagnostic on errors.
-    Warnings of a valid file are kept in `topo.diagnostics`."""
+    Warnings of a valid file are kept in `topo.diagnostics`. TypeError for text that is not a str."""
+    if not isinstance(text, str):
+        hint = "decode it first (text.decode('utf-8')), or " if isinstance(text, bytes | bytearray) else ""
+        raise TypeError(f"loads takes the .reflex source as a str, not {type(text).__name__}; {hint}"
+                        "reflexdsl.load(path) reads a file")
+    if not isinstance(filename, str):
+        raise TypeError(f"filename must be a str (shown in diagnostics), not {type(filename).__name__}")
     text = normalize_source(text)
     topo, diagnostics = analyse(text, filename)
     if topo is None or any(d.is_error for d in diagnostics):
@@ -74,21 +84,45 @@ def loads(text: str, filename: str = "<string>") -> Topology:
 
 
 def load(path: str | os.PathLike) -> Topology:
+    """The checked `Topology` of a .reflex file (ReflexError E100 for a file that cannot be read)."""
+    if not isinstance(path, str | os.PathLike):
+        raise TypeError(f"load takes a file path (str or os.PathLike), not {type(path).__name__}; "
+                        "reflexdsl.loads(text) reads source text")
     return loads(read_source(path), str(path))
+
+
+def _topology(topo, function: str) -> None:
+    if not isinstance(topo, Topology):
+        hint = (f"for a file: reflexdsl.{function}(reflexdsl.load({topo!r}))" if isinstance(topo, str | os.PathLike)
+                else "make one with reflexdsl.load(path) or reflexdsl.loads(text)")
+        raise TypeError(f"{function} takes a Topology, not {type(topo).__name__}; {hint}")
 
 
 def compile(topo: Topology, dt: float = 0.005, n_envs: int = 1, residual: list[str] | None = None,  # noqa: A001
             per_env_params: bool = False) -> Kernel:
     """Lower and build a kernel.  `residual` lists parameter names (any accepted spelling) that replace
     the file's residual slots, in action order; bad names raise ReflexError (E501–E505).  `per_env_params`
-    gives every env its own parameter vector, each env's excitations bit-identical to a one-env kernel's."""
+    gives every env its own parameter vector, each env's excitations bit-identical to a one-env kernel's.
+    TypeError or ValueError for arguments of the wrong type or range (`dt` a positive number of seconds, `n_envs`
+    a whole number in [1, MAX_KERNEL_ENVS], `residual` a list of names, `per_env_params` a bool)."""
+    _topology(topo, "compile")
+    if isinstance(dt, bool) or not isinstance(dt, numbers.Real):
+        raise TypeError(f"dt must be a number of seconds, not {type(dt).__name__}")
+    if isinstance(n_envs, bool) or not isinstance(n_envs, numbers.Integral):
+        raise TypeError(f"n_envs must be a whole number, not {n_envs!r}")
+    check_number("n_envs", n_envs, 1, MAX_KERNEL_ENVS, whole=True)
+    if residual is not None and (isinstance(residual, str) or not isinstance(residual, list | tuple)
+                                 or not all(isinstance(r, str) for r in residual)):
+        raise TypeError(f"residual must be a list of parameter names, not {residual!r:.80}")
+    if not isinstance(per_env_params, bool):
+        raise TypeError(f"per_env_params must be True or False, not {per_env_params!r}")
     resolved = resolve(topo)
     if residual is not None:
         residual = [r.strip() for r in residual if r.strip()]
         problems = list(check_slots(resolved, override=residual))
         if problems:
             raise ReflexError(problems)
-    if not (isinstance(dt, int | float) and dt > 0):
+    if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive number of seconds, not {dt!r}")
     plan = lower(resolved, dt=dt, residual=residual)
     return Kernel(plan, n_envs=n_envs, per_env_params=per_env_params)
@@ -97,4 +131,5 @@ def compile(topo: Topology, dt: float = 0.005, n_envs: int = 1, residual: list[s
 def structure_hash(topo: Topology) -> str:
     """The topology's structure hash (model/fingerprint.py), the `topology_hash` of plans and parameter files;
     the passes run first when `topo` is not resolved yet."""
+    _topology(topo, "structure_hash")
     return _structure_hash(resolve(topo))

@@ -98,9 +98,10 @@ def test_config_misuse(tmp_path, fails):
     fails(["train", "--env-id", "Pendulum-v1", "--out", str(tmp_path / "run")], 2, "--steps is required")
     fails(["train", "--config", recipe(tmp_path, PENDULUM), "--resume", "--out", str(tmp_path / "run")], 2,
           "--config starts a new run")
+    # a file's value is the file's mistake (exit 1, the file and key named), not --set's (issue 28)
     fails(["train", "--config", recipe(tmp_path, {"hyperparameters": {"mpo": {"batch_size": 0}}}),
-           "--env-id", "Pendulum-v1", "--steps", "10", "--out", str(tmp_path / "run")], 2,
-          "mpo.batch_size must be positive")
+           "--env-id", "Pendulum-v1", "--steps", "10", "--out", str(tmp_path / "run")], 1,
+          "recipe.json: hyperparameters.mpo.batch_size must be positive")
 
 
 def test_train_config_end_to_end(tmp_path):

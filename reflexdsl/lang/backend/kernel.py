@@ -42,7 +42,7 @@ NONFINITE_RESIDUAL = "the residual action is not finite (NaN or ±inf)"
 NONFINITE_OUTPUT = "a non-finite sensor reading reached the excitations (NaN)"
 
 
-def _checked(raw):
+def _checked(raw, explain=None):
     """The NaN policy around a generated step function: reject, never pass through.
 
     - a residual action with a NaN or ±inf entry raises NonFiniteInput before anything is computed (the kernel's
@@ -53,6 +53,9 @@ def _checked(raw):
       always finite); the walker never produces one (its health check ends the episode first).
     The checks are one `.sum()` of the output (and one of the action, when one is given): ≈1 µs each a step;
     valid outputs are unchanged.  An array-like action is converted here once, as the step function would.
+    Inputs of the wrong kind (a list for `phase`, a sensor missing) fail inside the generated code; `explain`
+    (sensors, phase) then names the mistake, raised as a TypeError instead of the AttributeError or KeyError
+    the generated code met (checked only on that failure: a valid step costs nothing more).
     """
     isfinite, isnan, ndarray, asarray = math.isfinite, math.isnan, np.ndarray, np.asarray
 
@@ -62,7 +65,13 @@ def _checked(raw):
                 residual = asarray(residual, dtype=float)
             if not isfinite(residual.sum()):
                 raise NonFiniteInput(NONFINITE_RESIDUAL)
-        u = raw(sensors, phase, residual)
+        try:
+            u = raw(sensors, phase, residual)
+        except (AttributeError, KeyError, TypeError, IndexError):
+            problem = explain(sensors, phase) if explain is not None else None
+            if problem is None:
+                raise
+            raise TypeError(problem) from None
         if isnan(u.sum()):
             raise NonFiniteInput(NONFINITE_OUTPUT)
         return u
@@ -115,7 +124,7 @@ class Kernel:
         self._ns = self._layout.namespace
         code = compile(self.source, f"<reflexdsl kernel {plan.name}>", "exec")
         exec(code, self._ns)
-        self.step = _checked(self._ns["step"])
+        self.step = _checked(self._ns["step"], self.input_problem)
         self._raw_step = self._ns["step"]
 
     # ---- parameters ---------------------------------------------------------------------------------
@@ -205,6 +214,8 @@ class Kernel:
         if mask is None:
             self._fresh[:] = True
         else:
+            if not isinstance(mask, np.ndarray | list | tuple):
+                raise TypeError(f"mask must be a bool array of shape ({self.n_envs},), not {type(mask).__name__}")
             m = np.asarray(mask, dtype=bool).reshape(-1)
             if m.shape != (self.n_envs,):
                 raise ValueError(f"mask must have shape ({self.n_envs},), not {m.shape}")
@@ -231,6 +242,23 @@ class Kernel:
             for e in np.flatnonzero(np.isnan(u).any(axis=1)).tolist():
                 rejected.setdefault(e, NONFINITE_OUTPUT)
         return u, rejected
+
+    def input_problem(self, sensors, phase) -> str | None:
+        """What is wrong with `step`'s sensors or phase, if anything (None): for the message a bad call gets."""
+        shape = (len(self.legs),) if self.n_envs == 1 else (self.n_envs, len(self.legs))
+        if not isinstance(sensors, Mapping):
+            return (f"sensors must be a mapping {{name: array}} of {', '.join(self.sensor_keys)}, not "
+                    f"{type(sensors).__name__}")
+        missing = [k for k in self.sensor_keys if k not in sensors]
+        if missing:
+            return f"sensors lacks {', '.join(map(repr, missing))} (this kernel reads {', '.join(self.sensor_keys)})"
+        if not isinstance(phase, np.ndarray) or phase.dtype.kind not in "iu":
+            kind = f"a {phase.dtype} array" if isinstance(phase, np.ndarray) else type(phase).__name__
+            return (f"phase must be a numpy array of whole numbers (gait phases 0..4) of shape {shape}, e.g. "
+                    f"np.zeros({shape}, dtype=int), not {kind}")
+        if phase.shape != shape and phase.size != len(self.legs) * self.n_envs:
+            return f"phase must have shape {shape} (columns: legs {', '.join(self.legs)}), not {phase.shape}"
+        return None
 
     def step(self, sensors: Mapping[str, np.ndarray], phase: np.ndarray, residual=None) -> np.ndarray:  # noqa: D401
         """Replaced per instance by the generated step function (see `source`), wrapped in the NaN policy
