@@ -85,7 +85,13 @@ def resolve_controller(index: int, c: Controller) -> ResolvedController:
         if policy.mode != expected:
             r.missing = f"policy {c.policy} is a {policy.mode!r} policy, a {c.method} controller needs {expected!r}"
             return r
-        config = policy.config
+        config = policy.config  # a shipped bundle's: its own nominal copy and its checked topology
+        if c.topology and policy.bundle is not None:
+            try:
+                policy.bundle.check_topology(c.topology)
+            except UserError as exc:  # another structure or residual slots (BundleError), or a broken file
+                r.missing = f"policy {c.policy}: {exc}"
+                return r
         r.mode = "residual" if policy.mode == "residual" else "direct"
         r.topology, r.params, r.policy = c.topology or config["topology"], c.params or config["params"], str(policy.source)
     for what, path in (("topology", r.topology), ("params", r.params), ("policy", r.policy)):

@@ -174,3 +174,15 @@ def test_the_commands_refuse_a_damaged_bundle(bundle, tmp_path, fails):
     fails(["train", "--mode", "residual", "--topology", str(wider), "--steps", "10", "--init-from", str(bundle),
            "--out", str(tmp_path / "run")], 1, "structure hash")
     assert not (tmp_path / "run").exists()
+
+
+def test_a_protocol_controller_runs_a_bundle_on_its_nominal_and_refuses_another_structure(bundle, tmp_path):
+    from reflexdsl.protocol.episodes import resolve_controller
+    from reflexdsl.protocol.spec import Controller
+
+    plain = resolve_controller(0, Controller(label="R", method="residual", speed=1.2, policy=str(bundle)))
+    assert plain.missing is None and plain.params == str(bundle / "nominal.params.json")
+    wider = _changed_topology(tmp_path, "gain 0.66 in [0, 10]", "gain 0.66 in [0, 11]")
+    other = resolve_controller(0, Controller(label="R", method="residual", speed=1.2, policy=str(bundle),
+                                             topology=str(wider)))
+    assert "structure hash" in other.missing and "was trained on" in other.missing
