@@ -10,7 +10,11 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e ".[dev]"
+	$(BIN)/pip install -q -e ".[dev,bodies]"
+	# the second body (myolegs22) is built from MyoAssist's packages; --no-deps: assist-sim asks for mujoco<3.12,
+	# and its export runs on the mujoco 4.0.1 reflexdsl pins (envs/build.py, docs/MODEL.md)
+	$(BIN)/pip install -q --no-deps assist-sim==1.0.0 myo-sim==0.2.3
+	$(BIN)/reflexdsl body build myolegs22
 	touch $(STAMP)
 
 install: $(STAMP)

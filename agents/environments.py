@@ -16,10 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from reflexdsl.envs.observation import OBS_BLOCKS
-
 WALKER_STEP_S = 0.025  # one walker env step = five 5-ms reflex control steps
-LENGTHS_BLOCK = OBS_BLOCKS["fiber_length"]  # the 18 normalized fiber lengths: DEP's sensor
 
 
 @dataclass

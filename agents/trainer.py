@@ -25,13 +25,13 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from reflexdsl.envs.observation import lengths_block
 from reflexdsl.fileio import write_json_atomic
 
 from . import checkpoint as ckpt
 from .config import EVAL_SEED_OFFSET, WALKER_MODES, HyperParameters
 from .dep import DEP, DEPSwitch
 from .environments import (
-    LENGTHS_BLOCK,
     WALKER_STEP_S,
     ActionMap,
     EnvSpec,
@@ -119,7 +119,9 @@ class Trainer:
         except ValueError:
             self.envs.close()
             raise
-        if spec.mode == "dep" and self.act_dim != LENGTHS_BLOCK.stop - LENGTHS_BLOCK.start:
+        # DEP's sensor: the fiber lengths, one per muscle, the first block of the walker's observation
+        self._lengths = lengths_block(self.act_dim)
+        if spec.mode == "dep" and self.obs_dim < self._lengths.stop:
             self.envs.close()
             raise ValueError(f"DEP needs one fiber-length sensor per muscle, the env has {self.act_dim} actions")
         space = self.envs.single_action_space
@@ -131,7 +133,7 @@ class Trainer:
         self.rng = np.random.default_rng(options.seed)
         self.dep = self.switch = None
         if spec.mode == "dep":
-            self.dep = DEP(options.n_envs, LENGTHS_BLOCK.stop - LENGTHS_BLOCK.start, hparams.dep)
+            self.dep = DEP(options.n_envs, self.act_dim, hparams.dep)
             self.switch = DEPSwitch(hparams.dep, np.random.default_rng([options.seed, 1]))
         self.counters = Counters(updates_from_step=mpo.steps_before_batches,
                                  next_checkpoint_step=options.checkpoint_every)
@@ -311,7 +313,7 @@ class Trainer:
         source = self.switch.choose(self.counters.steps, self.counters.episodes)
         if source == DEPSwitch.POLICY_ONLY:
             return self._policy_actions(obs)
-        dep_actions = self.dep.step(obs[:, LENGTHS_BLOCK])
+        dep_actions = self.dep.step(obs[:, self._lengths])
         if source == DEPSwitch.DEP:
             self.dep_steps += 1
             return dep_actions

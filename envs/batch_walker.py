@@ -37,10 +37,8 @@ import numpy as np
 from reflexdsl.lang.backend.kernel import select_envs
 
 from .gait_phase import GaitPhases, GaitThresholds
-from .model import H0918
+from .model import Body, body_of
 from .walker import (
-    FALL_COM_HEIGHT,
-    FALL_TORSO_HEIGHT,
     MAX_ABS_QVEL,
     InitialState,
     Push,
@@ -72,7 +70,7 @@ class BatchWalker:
 
     def __init__(self, kernel, n_envs: int | None = None, *, control_dt: float = 0.005,
                  weakness: Mapping[str, float] | Sequence[Mapping[str, float] | None] | None = None,
-                 pushes: Sequence[Push] | Sequence[Sequence[Push]] | None = None, model: H0918 | None = None,
+                 pushes: Sequence[Push] | Sequence[Sequence[Push]] | None = None, model: Body | str | None = None,
                  gait: GaitThresholds | None = None):
         if kernel is None and n_envs is None:
             raise ValueError("a batched walker without a kernel needs n_envs")
@@ -86,12 +84,13 @@ class BatchWalker:
         if int(n_envs) != n_envs or n_envs < 1:
             raise ValueError(f"n_envs must be a positive integer, not {n_envs!r}")
         E = self.n_envs = int(n_envs)
-        self.h = h = model or H0918()
-        check_kernel(kernel, control_dt)
+        self.h = h = body_of(kernel, model)
+        check_kernel(kernel, control_dt, h)
+        n = self.n_muscles = h.n_muscles
         self.kernel = kernel
         self.control_dt = control_dt
         self.substeps = substeps_of(h.model, control_dt)
-        self.strength = np.array([strength_of(w) for w in _per_env(weakness, E, "weakness", Mapping)])
+        self.strength = np.array([strength_of(w, h) for w in _per_env(weakness, E, "weakness", Mapping)])
         self._by_strength: dict[bytes, mujoco.MjModel] = {}
         self.models = [self._model_for(row) for row in self.strength]
         self.datas = [mujoco.MjData(m) for m in self.models]
@@ -103,13 +102,13 @@ class BatchWalker:
         self._load_bands = np.zeros((E, 1, 2))  # round-off bands around the load thresholds
         for e in range(E):
             self.set_gait(e, gait if gait is not None else self._kernel_gait(e))
-        self.torso = h.body["torso"]
+        self.torso = h.body["trunk"]
 
         # readings copied out of each MjData after its step: one row per env, `time` then one block per field
         m0 = self.models[0]
         self._columns, start = {"time": slice(0, 1)}, 1
         for name in READ_FIELDS:
-            width = _read_source(self.datas[0], name).size
+            width = _read_source(self.datas[0], name, n).size
             self._columns[name] = slice(start, start + width)
             start += width
         self._staged = np.zeros((E, start))  # this step's readings of the stepped envs
@@ -120,20 +119,22 @@ class BatchWalker:
         c, r = self._columns, self.readings
         qpos, qvel = r[:, c["qpos"]], r[:, c["qvel"]]
         xipos_col = c["xipos"].start
-        # the x of calcn_r, calcn_l and pelvis: the feet's sagittal offsets are the first two minus the third
-        self._sag_columns = np.array([xipos_col + 3 * h.body[b] for b in ("calcn_r", "calcn_l", "pelvis")])
+        # the x of the right foot, the left foot and the pelvis: the feet's sagittal offsets are the first two
+        # minus the third
+        self._sag_columns = np.array([xipos_col + 3 * b for b in (*h.feet_bodies, h.body["pelvis"])])
         self._fall_columns = np.array([c["sensordata"].start + h._com_adr + 2, xipos_col + 3 * self.torso + 2])
-        self._fall_limits = np.array([FALL_COM_HEIGHT, FALL_TORSO_HEIGHT])
+        fall = h.description.fall
+        self._fall_limits = np.array([fall.com_height_min, fall.trunk_height_min])
         # the kernel reads the non-muscle sensors as views of the readings
         self.sensors = {
-            "length": np.zeros((E, 18)), "velocity": np.zeros((E, 18)), "force": np.zeros((E, 18)),
+            "length": np.zeros((E, n)), "velocity": np.zeros((E, n)), "force": np.zeros((E, n)),
             "trunk_pitch": qpos[:, h.tilt_q], "trunk_pitch_rate": qvel[:, h.tilt_v],
             "dof_pos": qpos[:, h.leg_qpos_slice], "dof_vel": qvel[:, h.leg_qvel_slice],
         }
-        self._scratch = np.zeros((E, 18))
+        self._scratch = np.zeros((E, n))
         self.phase = np.zeros((E, 2), dtype=np.int64)  # the kernel's input: the gait phases of the last step
-        self.excitation = np.zeros((E, 18))
-        self.prev_excitation = np.zeros((E, 18))
+        self.excitation = np.zeros((E, n))
+        self.prev_excitation = np.zeros((E, n))
         self.foot_force = np.zeros((E, 2, 2))
         self.sag = np.zeros((E, 2))
         self.push_active = np.zeros(E, dtype=bool)
@@ -149,8 +150,8 @@ class BatchWalker:
         # the take of its readings and where they go
         self._env_items = []
         for e, d in enumerate(self.datas):
-            window, columns = _buffer_window(d)
-            self._env_items.append((self.models[e], d, d.ctrl[:18], self.excitation[e], window.take, columns,
+            window, columns = _buffer_window(d, n)
+            self._env_items.append((self.models[e], d, d.ctrl[:n], self.excitation[e], window.take, columns,
                                     self._staged_rows[e]))
 
     def _model_for(self, strength: np.ndarray) -> mujoco.MjModel:
@@ -163,11 +164,11 @@ class BatchWalker:
         return model
 
     def set_strength(self, env: int, strength: np.ndarray) -> None:
-        """Give env `env` the muscle strengths `strength` (18 Fmax scales, MUSCLES order) from its next reset on,
+        """Give env `env` the muscle strengths `strength` (Fmax scales in the body's muscle order) from its next reset on,
         as `Walker.h.set_strength` does for one walker (the env's data steps with a model of those strengths)."""
         strength = np.asarray(strength, dtype=float)
-        if strength.shape != (18,) or not (np.isfinite(strength).all() and (strength > 0).all()):
-            raise ValueError(f"strength must be 18 positive scales, got {strength!r}")
+        if strength.shape != (self.n_muscles,) or not (np.isfinite(strength).all() and (strength > 0).all()):
+            raise ValueError(f"strength must be {self.n_muscles} positive scales, got {strength!r}")
         e = int(self.env_index(env)[0])
         model = self._model_for(strength)
         self.strength[e] = strength
@@ -234,11 +235,11 @@ class BatchWalker:
         """Advance every active env one control step, as `Walker.control_step` advances one; returns which envs
         are still active, (n_envs,) bool. An env ends on a fall (`fallen`), a numerical failure or a rejected
         kernel step (its `error`); an ended env is not stepped again until it is reset. `residual` is
-        (n_envs, slots), `excitation` (n_envs, 18) in direct mode; the rows of inactive envs are ignored."""
+        (n_envs, slots), `excitation` (n_envs, muscles) in direct mode; the rows of inactive envs are ignored."""
         E = self.n_envs
         active, active_rows = self.active, self._active_rows
         if excitation is not None:
-            excitation = _rows(excitation, (E, 18), "excitation")
+            excitation = _rows(excitation, (E, self.n_muscles), "excitation")
         elif self.kernel is None:
             raise ValueError("a batched walker without a kernel needs the excitations (excitation=...)")
         self._update_phase()
@@ -377,7 +378,7 @@ class _ContactBuffer:
     here the same products and sums are elementwise numpy on all contacts, and `bincount` adds them per
     (env, side, axis) in the same order, starting from 0.0 as Walker does."""
 
-    def __init__(self, h: H0918, ngeom: int, n_envs: int, capacity: int = 64):
+    def __init__(self, h: Body, ngeom: int, n_envs: int, capacity: int = 64):
         self.n_envs = n_envs
         # per geom pair (geom1, geom2): the foot it loads (0 right, 1 left, 2 neither) and the sign of the force
         # on that foot (+ on geom2, − on geom1), as Walker.foot_forces decides them
@@ -451,12 +452,12 @@ class _ContactBuffer:
         np.copyto(out, forces[:, :2], where=envs[:, None, None])
 
 
-def _read_source(data: mujoco.MjData, name: str) -> np.ndarray:
+def _read_source(data: mujoco.MjData, name: str, n_muscles: int) -> np.ndarray:
     a = getattr(data, name)
-    return a[:18] if name.startswith("actuator_") else a.reshape(-1)
+    return a[:n_muscles] if name.startswith("actuator_") else a.reshape(-1)
 
 
-def _buffer_window(data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+def _buffer_window(data: mujoco.MjData, n_muscles: int) -> tuple[np.ndarray, np.ndarray]:
     """(window, columns): a flat float64 view of `data`'s main buffer from `qpos` on, and the positions in it of
     READ_FIELDS, so one `take` copies every reading out. MuJoCo allocates these arrays in one buffer
     (mjData.buffer, `nbuffer` bytes) for the data's lifetime; the view keeps `data.qpos`, hence the data, alive."""
@@ -464,7 +465,7 @@ def _buffer_window(data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
     address = base.__array_interface__["data"][0]
     columns = []
     for name in READ_FIELDS:
-        a = _read_source(data, name)
+        a = _read_source(data, name, n_muscles)
         offset = a.__array_interface__["data"][0] - address
         if offset < 0 or offset % 8 or a.dtype != np.float64 or not a.flags.c_contiguous:
             raise RuntimeError(f"MjData.{name} is not where the batched walker expects it (after qpos)")

@@ -1,9 +1,9 @@
-"""Gymnasium environment: the H0918 walker with the compiled reflex kernel in the loop.
+"""Gymnasium environment: a body's walker (envs/model.py `Body`) with the compiled reflex kernel in the loop.
 
 Modes:
 - "reflex": the nominal reflex controller, no action (a zero-length action vector).
 - "residual": action in [−1, 1]^k on the topology's residual slots, p = p0·(1 + λa) (the paper's method).
-- "direct": 18 muscle excitations in [0, 1] (the E2E-RL and DEP-RL baselines); the reflex kernel is not used.
+- "direct": one excitation per muscle in [0, 1] (the E2E-RL and DEP-RL baselines); the reflex kernel is not used.
 
 One env step is `frame_skip` reflex control steps (default 5 × 5 ms = 25 ms, so a 25 s episode is 1000 steps,
 as in the paper and depRL); the action is held over those control steps.
@@ -20,18 +20,32 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from reflexdsl.resources import DEFAULT_TOPOLOGY
+from reflexdsl.bodyfile import load_body_description
+from reflexdsl.resources import DEFAULT_TOPOLOGY, TOPOLOGIES
 
 from .gait_phase import GaitThresholds
-from .model import COORDINATES, MUSCLES
-from .observation import OBS_BLOCKS, OBS_DIM, OBS_LAYOUT
+from .model import Body, body_of
+from .observation import ObservationLayout
 from .randomization import Randomization
 from .recorder import Recorder
 from .reward import TERMS, RewardWeights, reward_terms
 from .walker import InitialState, Push, Walker
 
-_FORWARD_POSITION = OBS_BLOCKS["dof_position"].start + COORDINATES.index("pelvis_tx")
 MODES = ("reflex", "residual", "direct")
+
+
+def default_controller(body, topology, params):
+    """(topology, params) of an env: as given, else the body's shipped ones (its description's `defaults`),
+    else the default topology. ValueError for a body that ships no topology when none is given."""
+    if topology is not None:
+        return topology, params
+    if body is None:
+        return DEFAULT_TOPOLOGY, params
+    desc = body.description if isinstance(body, Body) else load_body_description(body)
+    if desc.defaults is None:
+        raise ValueError(f"body {desc.name} ships no topology: give the topology")
+    shipped = desc.defaults.params
+    return TOPOLOGIES / desc.defaults.topology, params if params is not None or shipped is None else TOPOLOGIES / shipped
 
 
 def compile_controller(topology, params=None, residual=None, dt: float = 0.005):
@@ -127,12 +141,17 @@ def _randomize(name, value):
         Randomization.from_mapping(value)
 
 
+def _body(name, value):
+    if value is not None and not isinstance(value, str | Path | Body):
+        raise ValueError(f"body must be a registered body name or a .body.toml path, got {value!r}")
+
+
 def _render_mode(name, value):
     if value is not None and value != "rgb_array":
         raise ValueError(f"render_mode must be 'rgb_array' or None, got {value!r}")
 
 
-# what each argument of H0918WalkEnv may be (besides mode, topology, params, target_speed, which are checked where
+# what each argument of WalkEnv may be (besides mode, topology, params, target_speed, which are checked where
 # they are read); a value outside raises ValueError naming the argument
 ARGUMENT_CHECKS = {
     "duration_s": _real(0, lo_open=True), "control_dt": _real(MIN_CONTROL_DT, MAX_CONTROL_DT),
@@ -142,6 +161,7 @@ ARGUMENT_CHECKS = {
     "record": _flag, "render_mode": _render_mode, "render_size": _render_size,
     "init_offsets": _mapping(_real(-math.pi, math.pi), "radians in [-pi, pi]"),
     "pelvis_height_offset": _real(-0.5, 0.5, optional=True), "swap_legs": _flag, "randomize": _randomize,
+    "body": _body,
 }
 
 
@@ -166,9 +186,9 @@ def initial_state_from_extra(extra: dict, **overrides) -> InitialState:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# What H0918WalkEnv and the vector env (envs/vector_env.py) share: the checks, the spaces, the start of an episode,
+# What WalkEnv and the vector env (envs/vector_env.py) share: the checks, the spaces, the start of an episode,
 # the action handling, the observation, the reward's inputs and the info. Both call these per env, so an env of the
-# vector env computes exactly what H0918WalkEnv computes.
+# vector env computes exactly what WalkEnv computes.
 
 def check_mode(mode) -> None:
     if mode not in MODES:
@@ -194,7 +214,7 @@ def episode_start(extra: dict, position_noise: float, velocity_noise: float,
 
 
 def draw_episode(rng: np.random.Generator, init: InitialState, random_swap: bool,
-                 randomization: Randomization | None, base_strength: np.ndarray):
+                 randomization: Randomization | None, base_strength: np.ndarray, muscles: tuple[str, ...]):
     """The draws of a reset, in their fixed order (the stance leg, then the scenario; the walker's reset draws
     the noise after them): (initial state, None or (strength, extra pushes, the info's "scenario"))."""
     if random_swap:
@@ -202,8 +222,8 @@ def draw_episode(rng: np.random.Generator, init: InitialState, random_swap: bool
                             swap_legs=bool(rng.random() < 0.5))
     if randomization is None:
         return init, None
-    strength, pushes = randomization.draw(rng, base_strength)
-    scenario = {"strength": {m: float(s) for m, s in zip(MUSCLES, strength, strict=True) if s != 1.0},
+    strength, pushes = randomization.draw(rng, base_strength, muscles)
+    scenario = {"strength": {m: float(s) for m, s in zip(muscles, strength, strict=True) if s != 1.0},
                 "pushes": [(p.force_N, p.start_s, p.period_s) for p in pushes]}
     return init, (strength, pushes, scenario)
 
@@ -215,18 +235,18 @@ def residual_names_of(mode: str, kernel) -> tuple[str, ...]:
     return names
 
 
-def action_space_of(mode: str, residual_names: tuple[str, ...]) -> gym.spaces.Box:
+def action_space_of(mode: str, residual_names: tuple[str, ...], n_muscles: int) -> gym.spaces.Box:
     if mode == "residual":
         return gym.spaces.Box(-1.0, 1.0, shape=(len(residual_names),), dtype=np.float64)
     if mode == "direct":
-        return gym.spaces.Box(0.0, 1.0, shape=(18,), dtype=np.float64)
+        return gym.spaces.Box(0.0, 1.0, shape=(n_muscles,), dtype=np.float64)
     return gym.spaces.Box(-1.0, 1.0, shape=(0,), dtype=np.float64)
 
 
-def reward_action_dim(action_space: gym.spaces.Box) -> int:
+def reward_action_dim(action_space: gym.spaces.Box, n_muscles: int) -> int:
     """d_a of the reward's muscle-count term: the action dimension; in reflex mode (no action) the number of
     muscles, as in the reference gym where d_a = N."""
-    return int(action_space.shape[0]) or 18
+    return int(action_space.shape[0]) or n_muscles
 
 
 def residual_input(action: np.ndarray) -> np.ndarray:
@@ -243,11 +263,11 @@ def direct_input(action: np.ndarray) -> np.ndarray:
 
 def observe(out: np.ndarray, h, qpos: np.ndarray, qvel: np.ndarray, xipos: np.ndarray, act: np.ndarray,
             length: np.ndarray, velocity: np.ndarray, force: np.ndarray, excitation: np.ndarray) -> None:
-    """Fill `out` with the observation (the layout of envs/observation.py) of one walker, out (OBS_DIM,) from
-    its MjData's qpos, qvel, xipos (bodies, 3) and act (18,) and its sensors and excitations (18,) each, or of a
-    batch, every argument with a leading axis of one row per env. Copies and exact elementwise arithmetic, and
-    the torso's quaternion by `math` row by row, so a batch row is one walker's observation bit for bit."""
-    o, b = out, OBS_BLOCKS
+    """Fill `out` with the observation (`h.observation`, envs/observation.py) of one walker, out (dim,) from
+    its MjData's qpos, qvel, xipos (bodies, 3) and act (muscles,) and its sensors and excitations (muscles,) each,
+    or of a batch, every argument with a leading axis of one row per env. Copies and exact elementwise arithmetic,
+    and the trunk's quaternion by `math` row by row, so a batch row is one walker's observation bit for bit."""
+    o, b = out, h.observation.blocks
     o[..., b["fiber_length"]] = length
     o[..., b["fiber_velocity"]] = velocity
     o[..., b["muscle_force"]] = force
@@ -265,13 +285,13 @@ def observe(out: np.ndarray, h, qpos: np.ndarray, qvel: np.ndarray, xipos: np.nd
     spin[..., 2] = qvel[..., h.tilt_v]
     feet = o[..., b["feet_relative_position"]]
     pelvis = xipos[..., h.body["pelvis"], :]
-    for k, name in enumerate(("calcn_l", "calcn_r")):  # foot COM − pelvis COM, figure frame (x, y, z)
-        d = xipos[..., h.body[name], :] - pelvis
+    for k, foot in enumerate(h.feet_bodies[::-1]):  # left foot COM − pelvis COM, then right; figure frame (x, y, z)
+        d = xipos[..., foot, :] - pelvis
         feet[..., 3 * k] = d[..., 0]
         feet[..., 3 * k + 1] = d[..., 2]
         feet[..., 3 * k + 2] = -d[..., 1]
     o[..., b["dof_position"]] = qpos[..., h.qpos_index]
-    o[..., _FORWARD_POSITION] = 0.0  # forward position removed, as in the reference gym
+    o[..., h.forward_position_index] = 0.0  # forward position removed, as in the reference gym
     o[..., b["dof_velocity"]] = qvel[..., h.qvel_index]
     o[..., b["activation"]] = act
 
@@ -283,7 +303,7 @@ def walker_reward_terms(weights: RewardWeights, h, data, comv: np.ndarray, conta
     d = data
     return reward_terms(
         weights, vx=float(comv[0]), target_speed=target_speed, contact_load=contact_load,
-        excitation=excitation, prev_excitation=prev_excitation, activation=d.act[:18],
+        excitation=excitation, prev_excitation=prev_excitation, activation=d.act[:h.n_muscles],
         action_dim=action_dim, limit_torques=h.limit_torques(d), pitch=float(d.qpos[h.tilt_q]),
         pitch_rate=float(d.qvel[h.tilt_v]), vy=float(comv[1]), delta_p=delta_p, prev_delta_p=prev_delta_p)
 
@@ -298,10 +318,13 @@ def step_info(terms: dict[str, float], com: np.ndarray, comv: np.ndarray, time: 
     return info
 
 
-class H0918WalkEnv(gym.Env):
+class WalkEnv(gym.Env):
+    """A walker as a Gymnasium env. `body` (a registered name such as "myolegs22", a `.body.toml` path or a
+    `Body`) defaults to the registered body whose muscles the topology's kernel drives."""
+
     metadata = {"render_modes": ["rgb_array"], "render_fps": 40}
 
-    def __init__(self, mode: str = "reflex", topology: str | Path = DEFAULT_TOPOLOGY,
+    def __init__(self, mode: str = "reflex", topology: str | Path | None = None,
                  params: str | Path | None = None, target_speed: float = 1.2, duration_s: float = 25.0,
                  control_dt: float = 0.005, frame_skip: int = 5, residual: list[str] | None = None,
                  reward: dict | None = None, position_noise: float = 0.0, velocity_noise: float = 0.0,
@@ -309,14 +332,14 @@ class H0918WalkEnv(gym.Env):
                  weakness: dict[str, float] | None = None, record: bool = False,
                  render_mode: str | None = None, render_size: tuple[int, int] = (640, 480),
                  init_offsets: dict[str, float] | None = None, pelvis_height_offset: float | None = None,
-                 swap_legs: bool = False, randomize: dict | None = None):
+                 swap_legs: bool = False, randomize: dict | None = None, body: str | Path | Body | None = None):
         check_mode(mode)
         check_env_arguments(dict(
             duration_s=duration_s, control_dt=control_dt, frame_skip=frame_skip, residual=residual, reward=reward,
             position_noise=position_noise, velocity_noise=velocity_noise, random_swap=random_swap, pushes=pushes,
             weakness=weakness, record=record, render_mode=render_mode, render_size=render_size,
             init_offsets=init_offsets, pelvis_height_offset=pelvis_height_offset, swap_legs=swap_legs,
-            randomize=randomize))
+            randomize=randomize, body=body))
         check_target_speed(target_speed)
         self.mode = mode
         self.target_speed = float(target_speed)
@@ -324,25 +347,31 @@ class H0918WalkEnv(gym.Env):
         self.frame_skip = int(frame_skip)
         self.render_mode = render_mode
         self.render_size = render_size
+        topology, params = default_controller(body, topology, params)
         self.kernel, extra = compile_controller(topology, params, residual, control_dt)
         self.param_extra = extra
+        self.body = body_of(self.kernel, body)
         self.walker = Walker(self.kernel if mode != "direct" else None, control_dt=control_dt, weakness=weakness,
-                             pushes=pushes or [], gait=GaitThresholds.from_mapping(dict(self.kernel.gait)))
+                             pushes=pushes or [], gait=GaitThresholds.from_mapping(dict(self.kernel.gait)),
+                             model=self.body)
         self.init = episode_start(extra, position_noise, velocity_noise, init_offsets, pelvis_height_offset, swap_legs)
         self.random_swap = random_swap
         # training-only scenario randomization (envs/randomization.py): drawn per episode on top of these
-        self.randomization = Randomization.from_mapping(randomize) if randomize is not None else None
+        self.randomization = Randomization.from_mapping(randomize, self.body.muscle_names) \
+            if randomize is not None else None
         self._base_strength = self.walker.strength.copy()
         self._base_pushes = list(self.walker.pushes)
         self.weights = RewardWeights.from_mapping(reward or {})
         self.residual_names = residual_names_of(mode, self.kernel)
-        self.action_space = action_space_of(mode, self.residual_names)
-        self.action_dim = reward_action_dim(self.action_space)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)
-        self.recorder = Recorder(self.residual_names) if record else None
+        self.action_space = action_space_of(mode, self.residual_names, self.body.n_muscles)
+        self.action_dim = reward_action_dim(self.action_space, self.body.n_muscles)
+        self.observation_layout = self.body.observation
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(self.observation_layout.dim,),
+                                                dtype=np.float64)
+        self.recorder = Recorder(self.body, self.residual_names) if record else None
         self.walker.recorder = self.recorder
         self._renderer = None
-        self._obs = np.zeros(OBS_DIM)
+        self._obs = np.zeros(self.observation_layout.dim)
         self._delta_p = np.zeros(len(self.residual_names))
         self._prev_delta_p = np.zeros(len(self.residual_names))
         self._steps = 0
@@ -352,7 +381,8 @@ class H0918WalkEnv(gym.Env):
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        init, drawn = draw_episode(self.np_random, self.init, self.random_swap, self.randomization, self._base_strength)
+        init, drawn = draw_episode(self.np_random, self.init, self.random_swap, self.randomization, self._base_strength,
+                                   self.body.muscle_names)
         scenario = None
         if drawn is not None:
             strength, pushes, scenario = drawn
@@ -380,8 +410,8 @@ class H0918WalkEnv(gym.Env):
             self._prev_delta_p[:] = self._delta_p
             self._delta_p[:] = self.kernel.residual_scale * np.asarray(self.kernel.residual_nominal) * residual[0]
         elif self.mode == "direct":
-            if action.shape != (18,):
-                raise ValueError(f"direct action must have 18 excitations, got {action.shape}")
+            if action.shape != (self.body.n_muscles,):
+                raise ValueError(f"direct action must have {self.body.n_muscles} excitations, got {action.shape}")
             excitation = direct_input(action)
         prev_excitation = walker.excitation.copy()
         alive = True
@@ -422,8 +452,8 @@ class H0918WalkEnv(gym.Env):
     def _observation(self) -> np.ndarray:
         w = self.walker
         d, s = w.data, w.sensors
-        observe(self._obs, w.h, d.qpos, d.qvel, d.xipos, d.act[:18], s["length"][0], s["velocity"][0], s["force"][0],
-                w.excitation)
+        observe(self._obs, w.h, d.qpos, d.qvel, d.xipos, d.act[:w.h.n_muscles], s["length"][0], s["velocity"][0],
+                s["force"][0], w.excitation)
         return self._obs.copy()
 
     # ------------------------------------------------------------------ extras
@@ -431,7 +461,7 @@ class H0918WalkEnv(gym.Env):
         """The recorded run as a Trajectory (needs record=True)."""
         if self.recorder is None:
             raise RuntimeError("create the env with record=True to record trajectories")
-        base = {"body_weight_N": self.walker.h.body_weight, "target_speed_m_s": self.target_speed,
+        base = {"body": self.body.name, "body_weight_N": self.walker.h.body_weight, "target_speed_m_s": self.target_speed,
                 "mode": self.mode, "control_dt": self.walker.control_dt}
         base.update(meta or {})
         return self.recorder.trajectory(base)
@@ -451,4 +481,4 @@ class H0918WalkEnv(gym.Env):
             self._renderer = None
 
 
-__all__ = ["H0918WalkEnv", "OBS_LAYOUT", "OBS_BLOCKS", "OBS_DIM", "MODES", "COORDINATES", "MUSCLES", "compile_controller"]
+__all__ = ["WalkEnv", "ObservationLayout", "MODES", "compile_controller"]

@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .model import MUSCLE_STEMS, MUSCLES
 from .walker import Push
 
 MIN_SCALE, MAX_SCALE = 0.05, 2.0  # muscle strength scales a randomization may draw
@@ -46,13 +45,16 @@ def _range(where: str, value, lo: float, hi: float) -> tuple[float, float]:
     return low, high
 
 
-def _muscles(name: str) -> tuple[str, ...]:
-    if name in MUSCLES:
+def _muscles(name: str, muscles: tuple[str, ...], legs: tuple[str, ...] = ("r", "l")) -> tuple[str, ...]:
+    """The muscles a name selects: one muscle, or a stem naming it on both legs."""
+    if name in muscles:
         return (name,)
-    if name in MUSCLE_STEMS:
-        return (f"{name}_r", f"{name}_l")
-    close = difflib.get_close_matches(name, list(MUSCLE_STEMS) + list(MUSCLES), n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else f" (muscles: {', '.join(MUSCLE_STEMS)}, + _r/_l)"
+    both = tuple(f"{name}_{leg}" for leg in legs)
+    if all(m in muscles for m in both):
+        return both
+    stems = sorted({m.rsplit("_", 1)[0] for m in muscles})
+    close = difflib.get_close_matches(name, stems + list(muscles), n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else f" (muscles: {', '.join(stems)}, + _r/_l)"
     raise ValueError(f"randomize: unknown muscle {name!r}{hint}")
 
 
@@ -70,8 +72,9 @@ class Randomization:
             "push_duration_s", "push_period_s")
 
     @classmethod
-    def from_mapping(cls, value) -> Randomization:
-        """Validate the env's `randomize` argument; ValueError naming the bad key."""
+    def from_mapping(cls, value, muscles: tuple[str, ...] | None = None) -> Randomization:
+        """Validate the env's `randomize` argument (its muscle names against `muscles`, the body's, when given);
+        ValueError naming the bad key."""
         if not isinstance(value, dict):
             raise ValueError(f"randomize must be an object with keys {', '.join(cls.KEYS)}, got {value!r}")
         unknown = [k for k in value if k not in cls.KEYS]
@@ -84,7 +87,8 @@ class Randomization:
             raise ValueError(f"randomize: weakness must be an object {{muscle: [low, high]}}, got {weakness!r}")
         ranges = {}
         for name, span in weakness.items():
-            _muscles(str(name))
+            if muscles is not None:
+                _muscles(str(name), muscles)
             ranges[str(name)] = _range(f"weakness[{name!r}]", span, MIN_SCALE, MAX_SCALE)
         period = value.get("push_period_s", 5.0)
         duration = _number("push_duration_s", value.get("push_duration_s", 0.1), 1e-3, 10.0)
@@ -103,16 +107,18 @@ class Randomization:
             raise ValueError("randomize: push_probability > 0 needs push_force_N above 0")
         return out
 
-    def draw(self, rng: np.random.Generator, base_strength: np.ndarray) -> tuple[np.ndarray, list[Push]]:
-        """One episode's muscle strengths (18, starting from `base_strength`) and pushes. The draws happen in a
-        fixed order whatever the outcome, so an episode's scenario depends only on the rng's state."""
+    def draw(self, rng: np.random.Generator, base_strength: np.ndarray,
+             muscles: tuple[str, ...]) -> tuple[np.ndarray, list[Push]]:
+        """One episode's muscle strengths (one per muscle of `muscles`, the body's order, starting from
+        `base_strength`) and pushes. The draws happen in a fixed order whatever the outcome, so an episode's
+        scenario depends only on the rng's state."""
         strength = np.array(base_strength, dtype=float)
         weak = rng.random() < self.weakness_probability
         for name, (low, high) in self.weakness.items():
             scale = rng.uniform(low, high)
             if weak:
-                for muscle in _muscles(name):
-                    strength[MUSCLES.index(muscle)] = scale
+                for muscle in _muscles(name, muscles):
+                    strength[muscles.index(muscle)] = scale
         pushed = rng.random() < self.push_probability
         force = rng.uniform(*self.push_force_N)
         start = rng.uniform(*self.push_start_s)

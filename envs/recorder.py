@@ -6,13 +6,12 @@ import numpy as np
 
 from reflexdsl.trajectory import Trajectory
 
-from .model import COORDINATES, LEG_DOFS, MUSCLES
-
 
 class Recorder:
     """Collects one row per control step, taken just before the physics integrates that step."""
 
-    def __init__(self, residual_names: tuple[str, ...] = ()):
+    def __init__(self, body, residual_names: tuple[str, ...] = ()):
+        self.body = body
         self.residual_names = tuple(residual_names)
         self.clear()
 
@@ -21,12 +20,13 @@ class Recorder:
 
     @property
     def names(self) -> list[str]:
-        names = list(COORDINATES) + [f"{c}_u" for c in COORDINATES]
+        b = self.body
+        names = list(b.coordinates) + [f"{c}_u" for c in b.coordinates]
         names += ["com_pos_x", "com_pos_y", "com_vel_x", "com_vel_y", "grf_r_x", "grf_r_y", "grf_l_x", "grf_l_y",
                   "phase_r", "phase_l", "push_force"]
         for kind in ("excitation", "activation", "force"):
-            names += [f"{m}.{kind}" for m in MUSCLES]
-        names += [f"limit_torque.{dof}" for dof in LEG_DOFS]
+            names += [f"{m}.{kind}" for m in b.muscle_names]
+        names += [f"limit_torque.{dof}" for dof in b.leg_dofs]
         names += [f"residual.{r}" for r in self.residual_names]
         return names
 
@@ -38,6 +38,7 @@ class Recorder:
                      excitation: np.ndarray, residual: np.ndarray | None) -> None:
         """One row from one walker's data `d` and readings (a `Walker`'s, or one env's of a `BatchWalker`)."""
         com, comv = h.com(d)
+        n = h.n_muscles
         row = np.concatenate([
             [time],
             d.qpos[h.qpos_index], d.qvel[h.qvel_index],
@@ -45,7 +46,7 @@ class Recorder:
             foot_force.reshape(-1),
             phase,
             [-d.xfrc_applied[torso, 0]],
-            excitation, d.act[:18], -d.actuator_force[:18],
+            excitation, d.act[:n], -d.actuator_force[:n],
             h.limit_torques(d),
             (np.asarray(residual).reshape(-1) if residual is not None else np.zeros(len(self.residual_names))),
         ])

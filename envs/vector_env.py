@@ -1,19 +1,19 @@
 """The walker as a Gymnasium vector env: N walker envs advanced by one `BatchWalker` call per control step.
 
-    venv = H0918VectorEnv("residual", 16, params=SPEED_1_2_PARAMS, position_noise=0.01, velocity_noise=0.05)
+    venv = WalkVectorEnv("residual", 16, params=SPEED_1_2_PARAMS, position_noise=0.01, velocity_noise=0.05)
     obs, infos = venv.reset(seed=0)                        # env e from seed 0 + e, as SyncVectorEnv seeds
     obs, rewards, terminations, truncations, infos = venv.step(actions)    # actions (16, 4)
 
-Env by env it is `H0918WalkEnv` (envs/env.py): the same arguments, the same reset draws from the env's own
+Env by env it is `WalkEnv` (envs/env.py): the same arguments, the same reset draws from the env's own
 `np_random`, the same `frame_skip` control steps per env step, observation, reward and info, computed by the same
 functions of env.py, so env e's observations, rewards, terminations and truncations equal bit for bit those of an
-`H0918WalkEnv` reset with env e's seeds (tests/envs/test_vector_env.py). The walkers are one `BatchWalker`
+`WalkEnv` reset with env e's seeds (tests/envs/test_vector_env.py). The walkers are one `BatchWalker`
 (envs/batch_walker.py), whose every env is bit-identical to a `Walker`.
 
 Settings: `topology`, `control_dt`, `frame_skip`, `residual` and `record` are shared (one kernel); every setting of
 ENV_SETTINGS is one value for all envs as a keyword, and `per_env` (one dict per env) overrides it env by env;
 `configure(env, **settings)` replaces one env's overrides from its next reset on (e.g. to refill an env with
-another episode). Not supported: rendering (use H0918WalkEnv) and a precompiled kernel as `topology`.
+another episode). Not supported: rendering (use WalkEnv) and a precompiled kernel as `topology`.
 
 Infos are a dict of arrays, one row per env, each key `k` with its mask `_k` (Gymnasium's convention): the
 `reward/<term>`s, time, speed, com_height, distance, phase (n, 2), and, for the envs that ended, stop_reason and
@@ -43,16 +43,15 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from reflexdsl.resources import DEFAULT_TOPOLOGY
-
 from .batch_walker import BatchWalker
 from .env import (
     ARGUMENT_CHECKS,
-    H0918WalkEnv,
+    WalkEnv,
     action_space_of,
     check_env_arguments,
     check_mode,
     check_target_speed,
+    default_controller,
     direct_input,
     draw_episode,
     episode_start,
@@ -61,7 +60,7 @@ from .env import (
     reward_action_dim,
 )
 from .gait_phase import GaitThresholds
-from .observation import OBS_DIM
+from .model import Body, body_of
 from .randomization import Randomization
 from .recorder import Recorder
 from .reward import TERMS, RewardWeights, terms_from_sums
@@ -70,8 +69,8 @@ from .walker import InitialState, Push, strength_of
 # what one env of the vector env may set for itself (per_env, configure); the rest is shared
 ENV_SETTINGS = ("params", "target_speed", "duration_s", "reward", "position_noise", "velocity_noise", "random_swap",
                 "swap_legs", "pushes", "weakness", "init_offsets", "pelvis_height_offset", "randomize")
-SHARED_SETTINGS = ("topology", "control_dt", "frame_skip", "residual", "record")
-_DEFAULTS = {name: p.default for name, p in inspect.signature(H0918WalkEnv.__init__).parameters.items()
+SHARED_SETTINGS = ("topology", "control_dt", "frame_skip", "residual", "record", "body")
+_DEFAULTS = {name: p.default for name, p in inspect.signature(WalkEnv.__init__).parameters.items()
              if name in ENV_SETTINGS}
 AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED, AutoresetMode.SAME_STEP)
 STEP_INFO_FLOATS = (*(f"reward/{t}" for t in TERMS), "time", "speed", "com_height", "distance")
@@ -90,25 +89,27 @@ class _EnvSettings:
     weights: RewardWeights
     random_swap: bool
     randomization: Randomization | None
-    strength: np.ndarray  # 18 Fmax scales (weakness)
+    strength: np.ndarray  # Fmax scales, one per muscle (weakness)
     pushes: list[Push]
 
 
-class H0918VectorEnv(VectorEnv):
+class WalkVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, mode: str = "reflex", num_envs: int | None = None, *,
-                 topology: str | Path = DEFAULT_TOPOLOGY, control_dt: float = 0.005, frame_skip: int = 5,
+                 topology: str | Path | None = None, control_dt: float = 0.005, frame_skip: int = 5,
                  residual: list[str] | None = None, record: bool = False,
                  per_env: Sequence[Mapping[str, Any] | None] | None = None,
-                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, **settings):
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+                 body: str | Path | Body | None = None, **settings):
         import reflexdsl
 
         check_mode(mode)
         n = _num_envs(num_envs, per_env)
         self.autoreset_mode = _autoreset_mode(autoreset_mode)
         self.metadata = {"autoreset_mode": self.autoreset_mode}
-        check_env_arguments(dict(control_dt=control_dt, frame_skip=frame_skip, residual=residual, record=record))
+        check_env_arguments(dict(control_dt=control_dt, frame_skip=frame_skip, residual=residual, record=record,
+                                 body=body))
         _check_setting_names(settings, "")
         overrides = [dict(o or {}) for o in per_env] if per_env is not None else [{} for _ in range(n)]
         for e, o in enumerate(overrides):
@@ -117,6 +118,9 @@ class H0918VectorEnv(VectorEnv):
         self.num_envs = n
         self.frame_skip = int(frame_skip)
         self.control_dt = float(control_dt)
+        topology, shipped_params = default_controller(body, topology, settings.get("params"))
+        if shipped_params is not None:
+            settings["params"] = shipped_params
         self._shared = {**_DEFAULTS, **settings}
         self._topology = reflexdsl.load(topology) if isinstance(topology, (str, Path)) else topology
         if hasattr(self._topology, "step") and hasattr(self._topology, "param_names"):
@@ -125,28 +129,31 @@ class H0918VectorEnv(VectorEnv):
         self.kernel = reflexdsl.compile(self._topology, dt=control_dt, n_envs=n, residual=residual,
                                         per_env_params=True)
         self._nominal = self.kernel.params[0].copy()
+        self.body = body_of(self.kernel, body)
         self._param_files: dict[str, Any] = {}
         self._envs = [self._resolve({**self._shared, **o}, f"per_env[{e}]: " if o else "") for e, o in
                       enumerate(overrides)]
         self.residual_names = residual_names_of(mode, self.kernel)
-        self.single_action_space = action_space_of(mode, self.residual_names)
-        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)
+        self.single_action_space = action_space_of(mode, self.residual_names, self.body.n_muscles)
+        self.observation_layout = self.body.observation
+        obs_dim = self.observation_layout.dim
+        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float64)
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
-        self.action_dim = reward_action_dim(self.single_action_space)
+        self.action_dim = reward_action_dim(self.single_action_space, self.body.n_muscles)
         for e, env in enumerate(self._envs):
             self.kernel.set_params(env.params, envs=[e])
         first_gait = self._gait_of(0) if mode == "direct" else None
         self.walkers = BatchWalker(self.kernel if mode != "direct" else None, n, control_dt=control_dt,
                                    weakness=[None] * n, pushes=[list(env.pushes) for env in self._envs],
-                                   gait=first_gait)
+                                   gait=first_gait, model=self.body)
         for e, env in enumerate(self._envs):
             self.walkers.set_strength(e, env.strength)
-        self.recorders = [Recorder(self.residual_names) for _ in range(n)] if record else None
+        self.recorders = [Recorder(self.body, self.residual_names) for _ in range(n)] if record else None
         self.walkers.recorders = self.recorders
         k = len(self.residual_names)
-        self._obs = np.zeros((n, OBS_DIM))
-        self._fresh_obs = np.zeros((n, OBS_DIM))
+        self._obs = np.zeros((n, obs_dim))
+        self._fresh_obs = np.zeros((n, obs_dim))
         self._activation_thresholds = np.array([env.weights.activation_threshold for env in self._envs])
         self._delta_p = np.zeros((n, k))
         self._prev_delta_p = np.zeros((n, k))
@@ -160,7 +167,7 @@ class H0918VectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ settings
     def _resolve(self, settings: dict[str, Any], where: str) -> _EnvSettings:
-        """Check one env's settings as H0918WalkEnv checks its arguments and resolve them."""
+        """Check one env's settings as WalkEnv checks its arguments and resolve them."""
         checked = {name: value for name, value in settings.items() if name not in ("params", "target_speed")}
         s = settings
         try:
@@ -174,8 +181,9 @@ class H0918VectorEnv(VectorEnv):
                 target_speed=float(s["target_speed"]),
                 max_steps=int(round(float(s["duration_s"]) / (self.control_dt * self.frame_skip))),
                 weights=RewardWeights.from_mapping(s["reward"] or {}), random_swap=s["random_swap"],
-                randomization=Randomization.from_mapping(s["randomize"]) if s["randomize"] is not None else None,
-                strength=strength_of(s["weakness"]), pushes=list(s["pushes"] or []))
+                randomization=Randomization.from_mapping(s["randomize"], self.body.muscle_names)
+                if s["randomize"] is not None else None,
+                strength=strength_of(s["weakness"], self.body), pushes=list(s["pushes"] or []))
         except ValueError as exc:
             raise ValueError(f"{where}{exc}") from None
 
@@ -239,7 +247,7 @@ class H0918VectorEnv(VectorEnv):
         return self._obs.copy(), infos.done()
 
     def _reset_envs(self, index: list[int], seeds: list[int | None], infos: _Infos) -> None:
-        """H0918WalkEnv.reset for each env of `index`, the walkers reset in one call."""
+        """WalkEnv.reset for each env of `index`, the walkers reset in one call."""
         w, kernel = self.walkers, self.kernel
         inits, speeds, rngs = [], [], []
         for e in index:
@@ -251,7 +259,8 @@ class H0918VectorEnv(VectorEnv):
             kernel.set_params(env.params, envs=[e])
             if self.mode == "direct":
                 w.set_gait(e, self._gait_of(e))
-            init, drawn = draw_episode(rng, env.init, env.random_swap, env.randomization, env.strength)
+            init, drawn = draw_episode(rng, env.init, env.random_swap, env.randomization, env.strength,
+                                       self.body.muscle_names)
             strength, pushes = env.strength, env.pushes
             if drawn is not None:
                 strength, extra_pushes, scenario = drawn
@@ -309,7 +318,7 @@ class H0918VectorEnv(VectorEnv):
         good = running & ~failed  # a failed env keeps its last good observation, and its terms are 0
         com, comv = self._com()
         for e in np.flatnonzero(failed).tolist():
-            com[e], comv[e] = w.h.com(w.datas[e])  # its readings are the last healthy step's; H0918WalkEnv reads the data
+            com[e], comv[e] = w.h.com(w.datas[e])  # its readings are the last healthy step's; WalkEnv reads the data
         self._observe(good)
         rewards, terms = self._rewards(good, prev_excitation, comv)
         infos = _Infos(n)
@@ -338,7 +347,7 @@ class H0918VectorEnv(VectorEnv):
         return self._obs.copy(), rewards, terminated, truncated, out
 
     def _com(self) -> tuple[np.ndarray, np.ndarray]:
-        """Every env's COM position and velocity (x, y) from its last readings, as H0918.com reads them."""
+        """Every env's COM position and velocity (x, y) from its last readings, as Body.com reads them."""
         sensordata = self.walkers.reading("sensordata")
         h = self.walkers.h
         return sensordata[:, h._com_xy], sensordata[:, h._comv_xy]
@@ -357,7 +366,7 @@ class H0918VectorEnv(VectorEnv):
     def _rewards(self, rows: np.ndarray, prev_excitation: np.ndarray, comv: np.ndarray):
         """The rewards (num_envs,) and terms (num_envs, TERMS) of the envs of `rows` (0 elsewhere): the sums
         over muscles, joints and slots for every env at once, each row rounded as one env's, then env.py's
-        scalar formula per env (`terms_from_sums`: Python's `**` and `math.exp`, as H0918WalkEnv computes them)."""
+        scalar formula per env (`terms_from_sums`: Python's `**` and `math.exp`, as WalkEnv computes them)."""
         n, w, h = self.num_envs, self.walkers, self.walkers.h
         rewards, terms = np.zeros(n), np.zeros((n, len(TERMS)))
         index = np.flatnonzero(rows).tolist()
@@ -381,7 +390,7 @@ class H0918VectorEnv(VectorEnv):
             env = self._envs[e]
             t = terms_from_sums(
                 env.weights, vx=vx[e], target_speed=env.target_speed, contact_load=w.contact_load(e),
-                excitation_change=excitation_change[e], muscles=18, active_muscles=float(active[e]),
+                excitation_change=excitation_change[e], muscles=self.body.n_muscles, active_muscles=float(active[e]),
                 action_dim=self.action_dim, joint_limit=joint_limit[e], pitch=pitch[e], pitch_rate=pitch_rate[e],
                 vy=vy[e], residual_change=None if residual is None else residual[e])
             values = list(t.values())
@@ -423,17 +432,17 @@ class H0918VectorEnv(VectorEnv):
         return self._running.copy()
 
     def trajectory(self, env: int, meta: dict | None = None):
-        """Env `env`'s episode so far as a Trajectory (needs record=True), as H0918WalkEnv.trajectory gives it."""
+        """Env `env`'s episode so far as a Trajectory (needs record=True), as WalkEnv.trajectory gives it."""
         e = self._env_index(env)
         if self.recorders is None:
             raise RuntimeError("create the vector env with record=True to record trajectories")
-        base = {"body_weight_N": self.walkers.h.body_weight, "target_speed_m_s": self._envs[e].target_speed,
+        base = {"body": self.body.name, "body_weight_N": self.walkers.h.body_weight, "target_speed_m_s": self._envs[e].target_speed,
                 "mode": self.mode, "control_dt": self.control_dt}
         base.update(meta or {})
         return self.recorders[e].trajectory(base)
 
     def __repr__(self) -> str:
-        return f"H0918VectorEnv({self.mode!r}, num_envs={self.num_envs}, topology={self.kernel.plan.name!r})"
+        return f"WalkVectorEnv({self.mode!r}, num_envs={self.num_envs}, topology={self.kernel.plan.name!r})"
 
 
 class _Infos:
@@ -504,7 +513,7 @@ def _check_setting_names(settings: Mapping[str, Any], where: str) -> None:
             raise ValueError(f"{where}{name} is shared by every env of a vector env: give it once, to the "
                              "constructor")
         if name in ("render_mode", "render_size"):
-            raise ValueError(f"{where}the vector env does not render ({name}); use H0918WalkEnv to render")
+            raise ValueError(f"{where}the vector env does not render ({name}); use WalkEnv to render")
         if name not in ARGUMENT_CHECKS:
             try:
                 check_env_arguments({name: None})  # the walker env's message, with a close match
@@ -529,4 +538,4 @@ def _seeds(seed, n: int) -> list[int | None]:
     raise ValueError(f"seed must be None, a whole number or one per env, got {seed!r}")
 
 
-__all__ = ["H0918VectorEnv", "ENV_SETTINGS", "SHARED_SETTINGS"]
+__all__ = ["WalkVectorEnv", "ENV_SETTINGS", "SHARED_SETTINGS"]

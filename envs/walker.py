@@ -1,7 +1,8 @@
 """The reflex walker: MuJoCo physics, sensors, delay-buffered reflex kernel and gait phases in one control loop.
 
-One `Walker` drives one `MjData`. A control step (5 ms by default) reads the sensors, advances the gait state
-machine, asks the compiled kernel (or the caller, in direct mode) for the 18 excitations, and integrates
+One `Walker` drives one `MjData` of one body (envs/model.py `Body`, from its description). A control step (5 ms
+by default) reads the sensors, advances the gait state machine, asks the compiled kernel (or the caller, in direct
+mode) for the body's muscle excitations, and integrates
 `substeps` physics steps. The Gymnasium env and the optimizer both run this loop; neither re-implements it.
 """
 
@@ -16,11 +17,9 @@ import numpy as np
 import reflexdsl
 
 from .gait_phase import GaitStateMachine, GaitThresholds
-from .model import COORDINATES, H0918, MUSCLES
+from .model import Body, body_of
 from .recorder import Recorder
 
-FALL_COM_HEIGHT = 0.5  # m: whole-body COM below this is a fall (the reference gym's min_com_height)
-FALL_TORSO_HEIGHT = 0.9  # m: torso COM below this is a fall (the reference gym's min_head_height)
 MAX_ABS_QVEL = 1e3  # rad/s or m/s: anything faster is an exploded simulation
 _TIME_TOLERANCE_S = 1e-9  # far below a physics step, far above float rounding of t
 _BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
@@ -56,7 +55,7 @@ class Push:
 
 @dataclass
 class InitialState:
-    """The walking initial state (InitStateH0918Gait10ActA) and how a reset perturbs it."""
+    """The body's walking initial state (its description's `initial_state`) and how a reset perturbs it."""
 
     offsets: dict[str, float] = field(default_factory=dict)  # rad, added to position coordinates
     pelvis_height_offset: float = 0.0  # m, added to "feet just touching"
@@ -65,9 +64,10 @@ class InitialState:
     swap_legs: bool = False  # start with the left leg in stance instead of the right
     velocity_offsets: dict[str, float] = field(default_factory=dict)  # added to velocities (rad/s, m/s)
 
-    def __post_init__(self) -> None:
-        unknown = sorted(set(self.offsets) - set(COORDINATES[3:]) - {"pelvis_tilt"})
-        unknown += sorted(set(self.velocity_offsets) - set(COORDINATES))
+    def check(self, body: Body) -> None:
+        """ValueError naming an offset coordinate the body does not have (positions: its pitch and leg DOFs)."""
+        unknown = sorted(set(self.offsets) - set(body.leg_dofs) - {body.pitch_coordinate})
+        unknown += sorted(set(self.velocity_offsets) - set(body.coordinates))
         if unknown:
             raise ValueError(f"unknown initial-state offset coordinate(s): {', '.join(unknown)}")
 
@@ -77,20 +77,21 @@ def push_force(pushes: list[Push] | tuple[Push, ...], t: float) -> float:
     return sum(p.force_N for p in pushes if p.active(t))
 
 
-def strength_of(weakness: dict[str, float] | None) -> np.ndarray:
-    """Fmax scale per muscle (MUSCLES order) from {muscle: scale}; ValueError for an unknown muscle."""
-    strength = np.ones(18)
+def strength_of(weakness: dict[str, float] | None, body: Body) -> np.ndarray:
+    """Fmax scale per muscle (the body's muscle order) from {muscle: scale}; ValueError for an unknown muscle."""
+    strength = np.ones(body.n_muscles)
     for name, scale in (weakness or {}).items():
-        if name not in MUSCLES:
+        if name not in body.muscle_names:
             raise ValueError(f"unknown muscle {name!r}")
-        strength[MUSCLES.index(name)] = scale
+        strength[body.muscle_names.index(name)] = scale
     return strength
 
 
-def check_kernel(kernel, control_dt: float) -> None:
-    """ValueError unless `kernel` (or None) drives the model's muscles at the control step."""
-    if kernel is not None and tuple(kernel.muscles) != MUSCLES:
-        raise ValueError("the kernel's muscle order differs from the model's")
+def check_kernel(kernel, control_dt: float, body: Body) -> None:
+    """ValueError unless `kernel` (or None) drives the body's muscles at the control step."""
+    if kernel is not None and tuple(kernel.muscles) != body.muscle_names:
+        raise ValueError(f"the kernel's muscles ({', '.join(kernel.muscles[:3])}, ...) are not body {body.name}'s "
+                         f"in its order ({', '.join(body.muscle_names[:3])}, ...)")
     if kernel is not None and abs(kernel.dt - control_dt) > 1e-12:
         raise ValueError(f"kernel compiled for dt = {kernel.dt} s, walker control step is {control_dt} s")
 
@@ -103,36 +104,37 @@ def substeps_of(model: mujoco.MjModel, control_dt: float) -> int:
     return int(round(substeps))
 
 
-def reset_state(h: H0918, model: mujoco.MjModel, data: mujoco.MjData, init: InitialState, target_speed: float,
+def reset_state(h: Body, model: mujoco.MjModel, data: mujoco.MjData, init: InitialState, target_speed: float,
                 rng: np.random.Generator | None) -> np.ndarray:
     """Put `data` in `init`'s walking initial state (noise drawn from `rng`, if any), forward; returns the
     initial muscle activations (also the controls)."""
     m, d = model, data
+    init.check(h)
     mujoco.mj_resetData(m, d)
-    state = h.figures["init_state_H0918Gait10ActA"]
-    q = np.array([state["values"][c] for c in COORDINATES])
-    qd = np.array([state["velocities"][c] for c in COORDINATES])
-    act = np.array([state["activations"][n] for n in MUSCLES])
+    coordinates, muscles = h.coordinates, h.muscle_names
+    q, qd, act, keyframe = h.initial_state()
     for name, offset in init.offsets.items():
-        q[COORDINATES.index(name)] += offset
+        q[coordinates.index(name)] += offset
     if rng is not None and (init.position_noise > 0 or init.velocity_noise > 0):
-        noisy = [0] + list(range(3, 9))  # pelvis tilt and the leg angles; never the pelvis translations
+        # the trunk pitch and the leg angles; never the root translations
+        noisy = [coordinates.index(h.pitch_coordinate)] + list(range(3, len(coordinates)))
         q[noisy] += rng.normal(0.0, init.position_noise, len(noisy))
-        qd += rng.normal(0.0, init.velocity_noise, 9)
+        qd += rng.normal(0.0, init.velocity_noise, len(coordinates))
     if init.swap_legs:  # last, as in the reference gym: the swapped start mirrors the offset start
-        q, qd, act = _swap(COORDINATES, q), _swap(COORDINATES, qd), _swap(MUSCLES, act)
-    qd[1] = target_speed
+        q, qd, act = _swap(coordinates, q, h.legs), _swap(coordinates, qd, h.legs), _swap(muscles, act, h.legs)
+    forward, vertical = coordinates.index(h.forward_coordinate), coordinates.index(h.description.root.vertical)
+    qd[forward] = target_speed
     for name, offset in init.velocity_offsets.items():
-        qd[COORDINATES.index(name)] += offset
-    q[1] = 0.0
-    q[2] = 0.0
-    d.qpos[h.qpos_index] = q
-    d.qvel[h.qvel_index] = qd
+        qd[coordinates.index(name)] += offset
+    q[forward] = 0.0
+    q[vertical] = 0.0
+    h.place(m, d, q, qd, keyframe)
     mujoco.mj_kinematics(m, d)
-    # "feet just touching": lift the pelvis until the lowest contact sphere rests on the ground
+    # "feet just touching": lift the pelvis until the lowest point of the foot contacts rests on the ground
     d.qpos[h.ty_q] = -h.lowest_contact_height(d) + init.pelvis_height_offset
-    d.act[:18] = act
-    d.ctrl[:18] = act
+    n = h.n_muscles
+    d.act[:n] = act
+    d.ctrl[:n] = act
     mujoco.mj_forward(m, d)
     return act
 
@@ -153,20 +155,23 @@ def exploded_error(time: float) -> str:
     return f"simulation exploded at t = {time:.3f} s (non-finite or runaway state)"
 
 
-def fall_reason(h: H0918, data: mujoco.MjData) -> str:
+def fall_reason(h: Body, data: mujoco.MjData) -> str:
     """Why a fallen walker fell: which height went below its limit."""
     com, _ = h.com(data)
-    if com[1] < FALL_COM_HEIGHT:
-        return f"fell: COM height {com[1]:.2f} m < {FALL_COM_HEIGHT} m"
-    return f"fell: torso COM height {h.torso_com_height(data):.2f} m < {FALL_TORSO_HEIGHT} m"
+    fall = h.description.fall
+    if com[1] < fall.com_height_min:
+        return f"fell: COM height {com[1]:.2f} m < {fall.com_height_min} m"
+    return f"fell: {h.description.bodies.trunk} COM height {h.trunk_com_height(data):.2f} m < {fall.trunk_height_min} m"
 
 
-def _swap(names: tuple[str, ...], values: np.ndarray) -> np.ndarray:
+def _swap(names: tuple[str, ...], values: np.ndarray, legs: tuple[str, str]) -> np.ndarray:
+    right, left = (f"_{leg}" for leg in legs)
     index = {n: k for k, n in enumerate(names)}
     out = values.copy()
     for k, n in enumerate(names):
-        if n.endswith("_r"):
-            out[k], out[index[n[:-2] + "_l"]] = values[index[n[:-2] + "_l"]], values[k]
+        if n.endswith(right):
+            mirror = index[n[:-len(right)] + left]
+            out[k], out[mirror] = values[mirror], values[k]
     return out
 
 
@@ -174,39 +179,43 @@ class Walker:
     """Physics + reflex control loop for one walker.
 
     `kernel` is a compiled reflexdsl kernel (n_envs = 1), or None when the caller supplies the excitations
-    (direct mode); `gait` overrides the gait thresholds, which otherwise follow the kernel's settings.
+    (direct mode); `model` is the body (a `Body`, a registered name or a description path; default: the
+    default body); `gait` overrides the gait thresholds, which otherwise follow the kernel's settings.
     """
 
     def __init__(self, kernel, *, control_dt: float = 0.005, weakness: dict[str, float] | None = None,
-                 pushes: list[Push] | tuple[Push, ...] = (), model: H0918 | None = None,
+                 pushes: list[Push] | tuple[Push, ...] = (), model: Body | str | None = None,
                  gait: GaitThresholds | None = None):
-        self.h = model or H0918()
+        self.h = body_of(kernel, model)
         self.model = self.h.model
         self.data = mujoco.MjData(self.model)
         self.kernel = kernel
-        check_kernel(kernel, control_dt)
+        check_kernel(kernel, control_dt, self.h)
         self.control_dt = control_dt
         self.substeps = substeps_of(self.model, control_dt)
-        self.set_strength(strength_of(weakness))
+        self.set_strength(strength_of(weakness, self.h))
         self.pushes = list(pushes)
-        self.torso = self.h.body["torso"]
+        self.torso = self.h.body["trunk"]
         self._com_z = self.h._com_adr + 2
+        fall = self.h.description.fall
+        self._fall_com, self._fall_trunk = fall.com_height_min, fall.trunk_height_min
+        n = self.h.n_muscles
         if gait is None:
             gait = GaitThresholds.from_mapping(dict(kernel.gait)) if kernel is not None else GaitThresholds()
         self.gait = GaitStateMachine(gait, self.h.leg_length)
         # preallocated sensor arrays, shaped (1, ·) for the batched kernel
         self.sensors = {
-            "length": np.zeros((1, 18)), "velocity": np.zeros((1, 18)), "force": np.zeros((1, 18)),
+            "length": np.zeros((1, n)), "velocity": np.zeros((1, n)), "force": np.zeros((1, n)),
             "trunk_pitch": np.zeros(1), "trunk_pitch_rate": np.zeros(1),
-            "dof_pos": np.zeros((1, 6)), "dof_vel": np.zeros((1, 6)),
+            "dof_pos": np.zeros((1, len(self.h.leg_dofs))), "dof_vel": np.zeros((1, len(self.h.leg_dofs))),
         }
         s = self.sensors
         self._length, self._velocity, self._force = s["length"][0], s["velocity"][0], s["force"][0]
         self._pitch, self._pitch_rate = s["trunk_pitch"], s["trunk_pitch_rate"]
         self._dof_pos, self._dof_vel = s["dof_pos"][0], s["dof_vel"][0]
         self.phase = np.zeros((1, 2), dtype=np.int64)
-        self.excitation = np.zeros(18)
-        self.prev_excitation = np.zeros(18)
+        self.excitation = np.zeros(n)
+        self.prev_excitation = np.zeros(n)
         self.foot_force = np.zeros((2, 2))
         self.push_active = False
         self.time = 0.0
@@ -216,7 +225,7 @@ class Walker:
         self._warning_counts = np.zeros(len(_BAD_WARNINGS), dtype=np.int64)
 
     def set_strength(self, strength: np.ndarray) -> None:
-        """Scale each muscle's Fmax (18 values, 1 = nominal) from now on, the sensors' constants with it."""
+        """Scale each muscle's Fmax (one value per muscle, 1 = nominal) from now on, the sensors' constants with it."""
         self.strength = np.array(strength, dtype=float)
         self.h.set_strength(self.strength)
 
@@ -273,7 +282,7 @@ class Walker:
                 self.error = f"{exc} at t = {self.time:.3f} s"
                 return False
             self.excitation[:] = u[0]
-        d.ctrl[:18] = self.excitation
+        d.ctrl[:self.h.n_muscles] = self.excitation
         self._apply_pushes()
         if self.recorder is not None:
             self.recorder.record(self, residual)
@@ -307,7 +316,7 @@ class Walker:
     # ------------------------------------------------------------------ readings
     def fallen(self) -> bool:
         d = self.data
-        return bool(d.sensordata[self._com_z] < FALL_COM_HEIGHT or d.xipos[self.torso, 2] < FALL_TORSO_HEIGHT)
+        return bool(d.sensordata[self._com_z] < self._fall_com or d.xipos[self.torso, 2] < self._fall_trunk)
 
     def stop_reason(self) -> str:
         if self.error:
@@ -328,4 +337,4 @@ class Walker:
         return self.h.limit_torques(self.data)
 
     def activations(self) -> np.ndarray:
-        return self.data.act[:18]
+        return self.data.act[:self.h.n_muscles]

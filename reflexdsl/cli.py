@@ -30,6 +30,7 @@ COMMAND_MODULES = (
     "reflexdsl.commands.protocol",
     "reflexdsl.commands.train",
     "reflexdsl.commands.bench",
+    "reflexdsl.commands.body",
 )
 
 

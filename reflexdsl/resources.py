@@ -20,3 +20,10 @@ DEFAULT_TOPOLOGY = TOPOLOGIES / "h0918_rs2.reflex"
 HYFYDY_PARAMS = TOPOLOGIES / "h0918_rs2.hyfydy.params.json"
 # optimized for 1.2 m/s, the paper's target speed: walks the full 25 s (the shipped policy's nominal controller)
 SPEED_1_2_PARAMS = TOPOLOGIES / "h0918_rs2.speed1.2.params.json"
+
+# the shipped body descriptions (`NAME.body.toml`, reflexdsl/bodyfile.py) live beside their MJCF sources in the
+# envs' assets: envs/assets in a checkout, reflexdsl/envs/assets when installed
+_ENVS_INSTALLED = _PACKAGE / "envs" / "assets"
+BODIES_DIR = _ENVS_INSTALLED if _ENVS_INSTALLED.is_dir() else _PACKAGE.parent / "envs" / "assets"
+# the body a topology without `model NAME` runs on
+DEFAULT_BODY = "H0918"

@@ -21,7 +21,7 @@ SOURCES = {"reflexdsl": "reflexdsl", "envs": "reflexdsl.envs", "agents": "reflex
 ROOMS = {
     "reflexdsl": "public",  # reflexdsl/__init__.py: the lazily exported public API
     "reflexdsl.errors": "core", "reflexdsl.fileio": "core", "reflexdsl.trajectory": "core", "reflexdsl.limits": "core",
-    "reflexdsl.resources": "core",
+    "reflexdsl.resources": "core", "reflexdsl.bodyfile": "core",
     "reflexdsl.lang": "lang",
     "reflexdsl.envs": "envs",
     "reflexdsl.agents": "agents",

@@ -68,7 +68,9 @@ def load_policy_for_user(path: str):
 
 
 def parse_weakness(items: list[str]) -> dict[str, float]:
-    from reflexdsl.envs.model import MUSCLE_STEMS, MUSCLES
+    from reflexdsl.envs.model import registered_muscles
+
+    MUSCLES, MUSCLE_STEMS = registered_muscles()
 
     out: dict[str, float] = {}
     for item in items:

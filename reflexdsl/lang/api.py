@@ -14,6 +14,7 @@ from reflexdsl.lang.checks.registry import check_slots, run_checks
 from reflexdsl.lang.diagnostics import Diagnostic, ReflexError, make
 from reflexdsl.lang.frontend.build import build
 from reflexdsl.lang.frontend.syntax import normalize_source, parse
+from reflexdsl.lang.model.bodies import model_file
 from reflexdsl.lang.model.fingerprint import structure_hash as _structure_hash
 from reflexdsl.lang.model.topology import Topology
 from reflexdsl.lang.passes.pipeline import resolve
@@ -125,7 +126,17 @@ def compile(topo: Topology, dt: float = 0.005, n_envs: int = 1, residual: list[s
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive number of seconds, not {dt!r}")
     plan = lower(resolved, dt=dt, residual=residual)
-    return Kernel(plan, n_envs=n_envs, per_env_params=per_env_params)
+    kernel = Kernel(plan, n_envs=n_envs, per_env_params=per_env_params)
+    kernel.model = body_reference(topo)
+    return kernel
+
+
+def body_reference(topo: Topology) -> str | None:
+    """What the topology's `model` names, as the walker resolves it: a registered name, or a body file's path
+    (made relative to the topology's file); None without `model`."""
+    if topo.model is None:
+        return None
+    return str(model_file(topo.file, topo.model)) if topo.model_is_file else topo.model
 
 
 def structure_hash(topo: Topology) -> str:

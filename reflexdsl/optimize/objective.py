@@ -11,6 +11,7 @@ seeded perturbations of it, the same for every candidate) and its cost is the me
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, field
 
@@ -18,9 +19,18 @@ import numpy as np
 
 from reflexdsl.lang.backend.activity import active_share, sensor_rows, slot_authority, slot_terms, trace_terms
 
-INIT_OFFSET_COORDINATES = ("pelvis_tilt", "hip_flexion_r", "knee_angle_r", "ankle_angle_r",
-                           "hip_flexion_l", "knee_angle_l", "ankle_angle_l")
 PELVIS_HEIGHT = "pelvis_height_offset"
+
+
+@functools.lru_cache(maxsize=16)
+def body_coordinates(body: str | None = None) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(the coordinates an initial-state offset may move: the trunk pitch and the leg DOFs, every coordinate) of
+    a body (a registered name or a description path; None: the default body)."""
+    from reflexdsl.bodyfile import load_body_description
+    from reflexdsl.resources import DEFAULT_BODY
+
+    desc = load_body_description(body or DEFAULT_BODY)
+    return (desc.root.pitch, *desc.leg_coordinates()), desc.coordinates()
 
 
 @dataclass
@@ -90,47 +100,59 @@ class SearchSpace:
     lower: np.ndarray
     upper: np.ndarray
     n_kernel: int
+    body: str | None = None  # the body the kernel drives (None: the default body)
+
+    @property
+    def offset_coordinates(self) -> tuple[str, ...]:
+        return body_coordinates(self.body)[0]
 
     @classmethod
     def from_kernel(cls, kernel, init_offsets: dict[str, float] | None = None,
-                    pelvis_height_offset: float = 0.0) -> SearchSpace:
+                    pelvis_height_offset: float = 0.0, body: str | None = None) -> SearchSpace:
+        from reflexdsl.envs.model import body_for_muscles
+
+        body = body or getattr(kernel, "model", None) or body_for_muscles(kernel.muscles)
+        coordinates = body_coordinates(body)[0]
+        n = len(coordinates)
         init_offsets = init_offsets or {}
-        names = list(kernel.param_names) + [f"init.{c}" for c in INIT_OFFSET_COORDINATES] + [PELVIS_HEIGHT]
-        x0 = np.concatenate([kernel.params, [init_offsets.get(c, 0.0) for c in INIT_OFFSET_COORDINATES],
+        names = list(kernel.param_names) + [f"init.{c}" for c in coordinates] + [PELVIS_HEIGHT]
+        x0 = np.concatenate([kernel.params, [init_offsets.get(c, 0.0) for c in coordinates],
                              [pelvis_height_offset]])
-        std = np.concatenate([kernel.param_std, np.full(7, 0.01), [0.005]])
-        lower = np.concatenate([kernel.param_lower, np.full(7, -0.5), [-0.03]])
-        upper = np.concatenate([kernel.param_upper, np.full(7, 0.5), [0.06]])
+        std = np.concatenate([kernel.param_std, np.full(n, 0.01), [0.005]])
+        lower = np.concatenate([kernel.param_lower, np.full(n, -0.5), [-0.03]])
+        upper = np.concatenate([kernel.param_upper, np.full(n, 0.5), [0.06]])
         return cls(names, x0.astype(float), std.astype(float), lower.astype(float), upper.astype(float),
-                   len(kernel.param_names))
+                   len(kernel.param_names), body)
 
     def split(self, x: np.ndarray) -> tuple[np.ndarray, dict[str, float], float]:
         x = np.clip(np.asarray(x, dtype=float), self.lower, self.upper)
         k = self.n_kernel
-        offsets = {c: float(v) for c, v in zip(INIT_OFFSET_COORDINATES, x[k:k + 7], strict=True)}
-        return x[:k], offsets, float(x[k + 7])
+        coordinates = self.offset_coordinates
+        offsets = {c: float(v) for c, v in zip(coordinates, x[k:k + len(coordinates)], strict=True)}
+        return x[:k], offsets, float(x[k + len(coordinates)])
 
 
 def _noisy_start(rng: np.random.Generator, settings: EpisodeSettings, offsets: dict[str, float],
-                 pelvis_height_offset: float):
+                 pelvis_height_offset: float, body: str | None = None):
     """The nominal start with seeded position offsets N(0, position_noise) and velocity offsets N(0, velocity_noise)."""
-    from reflexdsl.envs.model import COORDINATES
     from reflexdsl.envs.walker import InitialState
 
+    offset_coordinates, coordinates = body_coordinates(body)
     perturbed = dict(offsets)
-    for c in INIT_OFFSET_COORDINATES:
+    for c in offset_coordinates:
         perturbed[c] = perturbed.get(c, 0.0) + float(rng.normal(0.0, settings.position_noise))
-    velocity = dict(zip(COORDINATES, rng.normal(0.0, settings.velocity_noise, 9), strict=True))
+    velocity = dict(zip(coordinates, rng.normal(0.0, settings.velocity_noise, len(coordinates)), strict=True))
     return InitialState(perturbed, pelvis_height_offset, velocity_offsets=velocity)
 
 
-def initial_states(settings: EpisodeSettings, offsets: dict[str, float], pelvis_height_offset: float):
+def initial_states(settings: EpisodeSettings, offsets: dict[str, float], pelvis_height_offset: float,
+                   body: str | None = None):
     """The nominal initial state and `n − 1` seeded perturbations (identical for every candidate)."""
     from reflexdsl.envs.walker import InitialState
 
     rng = np.random.default_rng(settings.noise_seed)
     return [InitialState(dict(offsets), pelvis_height_offset)] + [
-        _noisy_start(rng, settings, offsets, pelvis_height_offset) for _ in range(settings.n_initial_states - 1)]
+        _noisy_start(rng, settings, offsets, pelvis_height_offset, body) for _ in range(settings.n_initial_states - 1)]
 
 @dataclass
 class SlotPerturbation:
@@ -157,7 +179,7 @@ class SlotPerturbation:
 
 
 def perturbed_episodes(settings: EpisodeSettings, offsets: dict[str, float], pelvis_height_offset: float,
-                       n_slots: int, generation: int):
+                       n_slots: int, generation: int, body: str | None = None):
     """The generation's `perturbed_states` (initial state, slot perturbation) pairs, the same for every candidate."""
     kinds = [k for k, on in (("offset", settings.slot_offset > 0), ("ou", settings.slot_ou_std > 0)) if on]
     if not kinds or n_slots == 0:
@@ -172,7 +194,7 @@ def perturbed_episodes(settings: EpisodeSettings, offsets: dict[str, float], pel
     out = []
     for k in range(n):
         rng = np.random.default_rng([settings.noise_seed, generation, k])
-        init = _noisy_start(rng, settings, offsets, pelvis_height_offset)
+        init = _noisy_start(rng, settings, offsets, pelvis_height_offset, body)
         if every_slot:
             kind = "offset" if settings.slot_offset > 0 and k < 2 * n_slots else "ou"
         else:
@@ -203,10 +225,11 @@ def candidate_jobs(space: SearchSpace, settings: EpisodeSettings, x: np.ndarray,
                    n_slots: int) -> tuple[list[EpisodeJob], int]:
     """A candidate's episodes: the plain starts, then the perturbed ones; and how many are plain."""
     params, offsets, height = space.split(x)
-    jobs = [EpisodeJob(params, init, settings.duration_s) for init in initial_states(settings, offsets, height)]
+    jobs = [EpisodeJob(params, init, settings.duration_s)
+            for init in initial_states(settings, offsets, height, space.body)]
     n_plain = len(jobs)
     jobs += [EpisodeJob(params, init, _perturbed_duration(settings), perturbation)
-             for init, perturbation in perturbed_episodes(settings, offsets, height, n_slots, generation)]
+             for init, perturbation in perturbed_episodes(settings, offsets, height, n_slots, generation, space.body)]
     return jobs, n_plain
 
 
@@ -252,6 +275,7 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
         phases = np.zeros((max_steps, n_jobs, 2), dtype=np.intp)
     settle_steps = int(round(w.settle_s / dt))
     window_steps = int(round(1.0 / dt))
+    n_muscles = h.n_muscles
     volume = h.muscles.max_isometric_force * h.muscles.optimal_fiber_length
     volume = volume / volume.sum()
     bw = h.body_weight
@@ -279,7 +303,7 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
         ok = stepping & now
         for e in ok.nonzero()[0].tolist():
             d = datas[e]
-            a = d.act[:18]
+            a = d.act[:n_muscles]
             effort[e] += float(np.dot(volume, a * a * a))
             tau = np.abs(h.limit_torques(d)) - w.joint_limit_free_Nm
             limit[e] += float(np.sum(tau[tau > 0]))

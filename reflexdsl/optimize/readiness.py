@@ -63,10 +63,10 @@ class ProbeResult:
 
 class _Runner:
     def __init__(self, settings: ReadinessSettings):
-        from reflexdsl.envs.env import H0918WalkEnv
+        from reflexdsl.envs.env import WalkEnv
 
         self.settings = settings
-        self.env = H0918WalkEnv(mode="residual", topology=settings.topology, params=settings.params,
+        self.env = WalkEnv(mode="residual", topology=settings.topology, params=settings.params,
                                 target_speed=settings.speed, duration_s=settings.duration_s,
                                 position_noise=settings.position_noise, velocity_noise=settings.velocity_noise,
                                 random_swap=True)

@@ -19,7 +19,7 @@ from reflexdsl.fileio import write_text_atomic
 
 from . import checkpoint as ckpt
 from .backends import make_backend
-from .objective import INIT_OFFSET_COORDINATES, PELVIS_HEIGHT, EpisodeSettings, Evaluator, SearchSpace
+from .objective import PELVIS_HEIGHT, EpisodeSettings, Evaluator, SearchSpace
 
 CHECKPOINT_FORMAT = ckpt.FORMAT
 
@@ -265,7 +265,7 @@ def _write_result(config, topo, kernel, space: SearchSpace, state: dict, validat
     best = state["best"] or {}
     extra = {
         "speed": config.speed,
-        "init_offsets": {c: offsets[c] for c in INIT_OFFSET_COORDINATES},
+        "init_offsets": {c: offsets[c] for c in space.offset_coordinates},
         PELVIS_HEIGHT: height,
         "optimization": {
             "method": "CMA-ES (cma library)", "generations": state["generation"],

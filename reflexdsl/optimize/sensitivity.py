@@ -53,13 +53,13 @@ class _Runner:
     """One worker's envs (nominal start, recorded; noisy starts) for one topology and parameter file."""
 
     def __init__(self, settings: SensitivitySettings):
-        from reflexdsl.envs.env import H0918WalkEnv
+        from reflexdsl.envs.env import WalkEnv
 
         common = dict(mode="reflex", topology=settings.topology, params=settings.params,
                       target_speed=settings.speed, duration_s=settings.duration_s)
         self.settings = settings
-        self.nominal = H0918WalkEnv(**common, record=settings.gait_scores)
-        self.noisy = H0918WalkEnv(**common, position_noise=settings.position_noise,
+        self.nominal = WalkEnv(**common, record=settings.gait_scores)
+        self.noisy = WalkEnv(**common, position_noise=settings.position_noise,
                                   velocity_noise=settings.velocity_noise, random_swap=True)
         self.base = self.nominal.kernel.params.copy()
         self.names = list(self.nominal.kernel.param_names)

@@ -135,11 +135,30 @@ def _starts(protocol: Protocol, condition: Condition) -> list[dict]:
     return out
 
 
-def plan_episodes(protocol: Protocol) -> Plan:
-    from reflexdsl.envs import walker as walker_module
+def _body_hashes() -> dict[str, str]:
+    """The MJCF hash of every registered body, by its muscles (how a controller's body is found)."""
+    from reflexdsl.bodyfile import registered_bodies
+    from reflexdsl.envs.model import load_body
 
-    model_hash = file_hash(Path(walker_module.__file__).parent / "assets" / "h0918.xml")
+    hashes = {}
+    for name in registered_bodies():
+        body = load_body(name)
+        hashes[body.muscle_names] = file_hash(body.mjcf_path)
+    return hashes
+
+
+def _model_hash(topology: str, hashes: dict[str, str]) -> str:
+    """The hash of the MJCF file of the body a controller's topology drives (its episodes rerun when it changes)."""
+    import reflexdsl
+
+    muscles = tuple(reflexdsl.compile(reflexdsl.load(topology), n_envs=1).muscles)
+    return hashes.get(muscles, "")
+
+
+def plan_episodes(protocol: Protocol) -> Plan:
+    bodies = _body_hashes()
     controllers = [resolve_controller(i, c) for i, c in enumerate(protocol.controllers)]
+    models = {r.index: _model_hash(r.topology, bodies) for r in controllers if not r.missing}
     episodes = []
     for condition in protocol.conditions:
         duration = condition.duration_s or protocol.duration_s
@@ -153,7 +172,7 @@ def plan_episodes(protocol: Protocol) -> Plan:
                         "policy": r.policy, "speed": r.controller.speed, "duration_s": duration,
                         "weakness": condition.muscle_scales(), "pushes": pushes, **start}
                 identity = {k2: v for k2, v in spec.items() if k2 not in ("topology", "params", "policy")}
-                identity.update(files=r.hashes, model=model_hash)
+                identity.update(files=r.hashes, model=models[r.index])
                 key = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:24]
                 episodes.append(Episode(r.index, condition.name, k, key, spec))
     return Plan(protocol, controllers, episodes)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reflexdsl.trajectory import COORDINATES, Trajectory
+from reflexdsl.trajectory import Trajectory
 
 CROP = (0.06, 0.97, 0.18, 0.82)  # top, bottom, left, right of a still frame, as fractions of the rendered one
 
@@ -17,14 +17,16 @@ def crop_aspect(width: int, height: int) -> float:
 
 
 class TrajectoryRenderer:
-    def __init__(self, width: int, height: int):
+    """`body`: the body the trajectories were recorded on (a registered name; None: the default body)."""
+
+    def __init__(self, width: int, height: int, body: str | None = None):
         import mujoco
 
         from reflexdsl.envs.render import WalkerRenderer
         from reflexdsl.envs.walker import Walker
 
         self._mujoco = mujoco
-        self.walker = Walker(None)
+        self.walker = Walker(None, model=body)
         self.renderer = WalkerRenderer(self.walker, width, height)
         # no shadows: in a still, the legs' shadow on the floor reads as a drawn arrow
         self.renderer.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
@@ -33,7 +35,7 @@ class TrajectoryRenderer:
         w, mujoco = self.walker, self._mujoco
         k = int(np.clip(np.searchsorted(traj.time, t), 0, len(traj.time) - 1))
         h, d = w.h, w.data
-        d.qpos[h.qpos_index] = [traj[c][k] for c in COORDINATES]
+        h.place(w.model, d, np.array([traj[c][k] for c in h.coordinates]), np.zeros(len(h.coordinates)), None)
         d.qvel[:] = 0.0
         force = float(traj["push_force"][k]) if arrow and "push_force" in traj else 0.0
         d.xfrc_applied[:] = 0.0

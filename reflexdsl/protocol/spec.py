@@ -131,7 +131,9 @@ class Condition(_Strict):
     @field_validator("weakness")
     @classmethod
     def _weakness(cls, value: dict[str, float]) -> dict[str, float]:
-        from reflexdsl.envs.model import MUSCLE_STEMS, MUSCLES
+        from reflexdsl.envs.model import registered_muscles
+
+        MUSCLES, MUSCLE_STEMS = registered_muscles()
 
         for muscle, scale in value.items():
             if muscle not in MUSCLES and muscle not in MUSCLE_STEMS:
@@ -149,7 +151,9 @@ class Condition(_Strict):
 
     def muscle_scales(self) -> dict[str, float]:
         """The env's `weakness` argument: per muscle (both legs for a stem), 1.0 entries dropped."""
-        from reflexdsl.envs.model import MUSCLES
+        from reflexdsl.envs.model import registered_muscles
+
+        MUSCLES = registered_muscles()[0]
 
         out = {}
         for name, scale in sorted(self.weakness.items()):

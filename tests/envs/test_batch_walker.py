@@ -12,8 +12,12 @@ from hypothesis import strategies as st
 import reflexdsl
 from reflexdsl.envs.batch_walker import READ_FIELDS, BatchWalker
 from reflexdsl.envs.env import initial_state_from_extra
-from reflexdsl.envs.model import H0918
+from reflexdsl.envs.model import load_body
 from reflexdsl.envs.walker import InitialState, Push, Walker
+
+
+def H0918():
+    return load_body("H0918")
 
 STEPS_2S = 400  # 2 s of 5 ms control steps
 

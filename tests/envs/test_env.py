@@ -20,10 +20,15 @@ from hypothesis import strategies as st
 
 from reflexdsl.envs import ENV_IDS
 from reflexdsl.envs.env import MODES
-from reflexdsl.envs.model import COORDINATES, MUSCLES
-from reflexdsl.envs.observation import OBS_BLOCKS, OBS_DIM
+from reflexdsl.envs.model import load_body
 from reflexdsl.envs.reward import TERMS, RewardWeights, speed_reward
 from reflexdsl.envs.walker import Push
+
+BODY = load_body("H0918")
+
+COORDINATES, MUSCLES = BODY.coordinates, BODY.muscle_names
+
+OBS_BLOCKS, OBS_DIM = BODY.observation.blocks, BODY.observation.dim
 
 REPO = Path(__file__).resolve().parents[2]
 POSITION, VELOCITY, ACTIVATION = (OBS_BLOCKS[b] for b in ("dof_position", "dof_velocity", "activation"))
@@ -171,7 +176,7 @@ def test_observation_blocks_hold_what_the_docs_say(make_env, zero_action):
     # feet relative to the pelvis COM, figure frame (x forward, y up, z right) = MuJoCo (x, z, −y)
     feet = block["feet_relative_position"].reshape(2, 3)
     for k, body in enumerate(("calcn_l", "calcn_r")):
-        rel = d.xipos[h.body[body]] - d.xipos[h.body["pelvis"]]
+        rel = d.xipos[h.model.body(body).id] - d.xipos[h.body["pelvis"]]
         np.testing.assert_allclose(feet[k], [rel[0], rel[2], -rel[1]], atol=1e-12)
     assert feet[0, 2] < 0 < feet[1, 2]  # left foot on the left (−z), right foot on the right
     assert feet[0, 1] < -0.6 and feet[1, 1] < -0.6  # both feet well below the pelvis

@@ -6,7 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from reflexdsl.envs.model import H0918, MUSCLES, tendon_strain
+from reflexdsl.envs.model import load_body, tendon_strain
+
+MUSCLES = load_body("H0918").muscle_names
+
+
+def H0918():
+    return load_body("H0918")
 
 
 @pytest.fixture(scope="module")

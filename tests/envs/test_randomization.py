@@ -7,8 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reflexdsl.envs.model import MUSCLES
+from reflexdsl.envs.model import load_body
 from reflexdsl.envs.randomization import Randomization
+
+BODY = load_body("H0918")
+
+MUSCLES = BODY.muscle_names
 
 SOLEUS = [MUSCLES.index("soleus_r"), MUSCLES.index("soleus_l")]
 SPEC = {"weakness": {"soleus": [0.75, 1.0]}, "weakness_probability": 0.5,
@@ -20,7 +24,7 @@ SPEC = {"weakness": {"soleus": [0.75, 1.0]}, "weakness_probability": 0.5,
 def test_draws_stay_in_their_ranges_and_touch_only_the_named_muscles(seed, low, width):
     spec = Randomization.from_mapping({"weakness": {"soleus": [low, min(low + width, 2.0)]},
                                        "push_force_N": [10, 20], "push_probability": 1.0, "push_start_s": [1, 2]})
-    strength, pushes = spec.draw(np.random.default_rng(seed), np.ones(18))
+    strength, pushes = spec.draw(np.random.default_rng(seed), np.ones(18), MUSCLES)
     assert low <= strength[SOLEUS[0]] == strength[SOLEUS[1]] <= min(low + width, 2.0)
     assert np.all(np.delete(strength, SOLEUS) == 1.0)
     assert len(pushes) == 1 and 10 <= pushes[0].force_N <= 20 and 1 <= pushes[0].start_s <= 2
@@ -30,7 +34,7 @@ def test_draws_stay_in_their_ranges_and_touch_only_the_named_muscles(seed, low, 
 def test_probabilities_choose_how_often_a_scenario_applies():
     spec = Randomization.from_mapping(SPEC)
     rng = np.random.default_rng(0)
-    draws = [spec.draw(rng, np.ones(18)) for _ in range(2000)]
+    draws = [spec.draw(rng, np.ones(18), MUSCLES) for _ in range(2000)]
     weak = np.mean([s[SOLEUS[0]] < 1.0 for s, _ in draws])
     pushed = np.mean([bool(p) for _, p in draws])
     assert 0.45 < weak < 0.55 and 0.45 < pushed < 0.55
@@ -39,7 +43,7 @@ def test_probabilities_choose_how_often_a_scenario_applies():
 def test_the_base_strength_is_kept_for_muscles_not_named():
     spec = Randomization.from_mapping({"weakness": {"soleus_r": [0.5, 0.5]}})
     base = np.full(18, 0.9)
-    strength, pushes = spec.draw(np.random.default_rng(1), base)
+    strength, pushes = spec.draw(np.random.default_rng(1), base, MUSCLES)
     assert strength[SOLEUS[0]] == 0.5 and strength[SOLEUS[1]] == 0.9 and not pushes
     assert np.all(base == 0.9)  # the caller's array is not changed
 

@@ -10,11 +10,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from reflexdsl.envs.model import COORDINATES, LEG_DOFS, MUSCLES
-from reflexdsl.envs.observation import OBS_BLOCKS
+from reflexdsl.envs.model import load_body
 from reflexdsl.envs.recorder import Recorder
 from reflexdsl.envs.walker import Push
 from reflexdsl.trajectory import Trajectory
+
+BODY = load_body("H0918")
+
+COORDINATES, LEG_DOFS, MUSCLES = BODY.coordinates, BODY.leg_dofs, BODY.muscle_names
+
+OBS_BLOCKS = BODY.observation.blocks
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "TRAJECTORY.md"
 
@@ -59,7 +64,7 @@ def test_columns_are_the_documented_ones(mode, make_env, rollout):
     slots = env.unwrapped.residual_names
     assert set(traj.names) | {"time"} == documented_columns(slots)
     assert len(traj.names) == 89 + len(slots)  # the count the docs give
-    assert traj.names == Recorder(slots).names  # and the documented order
+    assert traj.names == Recorder(BODY, slots).names  # and the documented order
     assert len(traj) == 10 and np.allclose(traj.time, np.arange(10) * 0.005, atol=1e-12, rtol=0)
     assert traj.meta["mode"] == mode and traj.meta["body_weight_N"] == pytest.approx(730.90, abs=0.01)
 

@@ -1,4 +1,4 @@
-"""The walker's vector env against one H0918WalkEnv per env, env by env and bit for bit (`np.array_equal` on the
+"""The walker's vector env against one WalkEnv per env, env by env and bit for bit (`np.array_equal` on the
 observations, rewards, terminations, truncations and every info value, every step): per-env parameters, weakness,
 pushes, noise, swapped legs, randomization, an env that falls early, residual and direct actions; the two
 autoreset modes, refilling an env with another episode, recording; and the inputs it refuses."""
@@ -10,8 +10,10 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 from reflexdsl.envs import make_vector
-from reflexdsl.envs.observation import OBS_DIM
+from reflexdsl.envs.model import load_body
 from reflexdsl.envs.walker import Push
+
+OBS_DIM = load_body("H0918").observation.dim
 
 DISABLED, NEXT_STEP = AutoresetMode.DISABLED, AutoresetMode.NEXT_STEP
 PER_ENV = [  # what differs env by env; with the test parameters (params_path) the walker falls at about 2 s
@@ -190,7 +192,7 @@ def test_refilling_an_env_with_another_episode(make_env, topology_path, params_p
     obs, infos = venv.reset(seed=[42, None], options={"reset_mask": np.array([True, False])})
     o, info = fresh.reset(seed=42)
     assert np.array_equal(obs[0], o) and not infos["_time"][1]
-    # a reset reports the walker's last phases (a fresh one's are zeros), as a reused H0918WalkEnv does
+    # a reset reports the walker's last phases (a fresh one's are zeros), as a reused WalkEnv does
     assert tuple(infos["phase"][0]) == tuple(venv.walkers.phase[0]) and info.pop("phase") == (0, 0)
     infos["_phase"][0] = False
     same_info(infos, 0, info)
@@ -305,11 +307,11 @@ def test_bad_inputs_are_value_errors(topology_path, params_path):
 
 
 def test_the_vector_env_is_no_single_env_argument_away(make_env):
-    """Every argument of H0918WalkEnv is either a setting of one env, shared, or refused (rendering)."""
+    """Every argument of WalkEnv is either a setting of one env, shared, or refused (rendering)."""
     import inspect
 
-    from reflexdsl.envs.env import H0918WalkEnv
+    from reflexdsl.envs.env import WalkEnv
     from reflexdsl.envs.vector_env import ENV_SETTINGS, SHARED_SETTINGS
 
-    arguments = set(inspect.signature(H0918WalkEnv.__init__).parameters) - {"self", "mode"}
+    arguments = set(inspect.signature(WalkEnv.__init__).parameters) - {"self", "mode"}
     assert arguments == set(ENV_SETTINGS) | set(SHARED_SETTINGS) | {"render_mode", "render_size"}

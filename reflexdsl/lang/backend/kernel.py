@@ -83,6 +83,7 @@ def _checked(raw, explain=None):
 
 class Kernel:
     def __init__(self, plan: KernelPlan, n_envs: int = 1, per_env_params: bool = False):
+        self.model: str | None = None  # the topology's body (`model NAME` or a body file), set by compile
         if int(n_envs) != n_envs or n_envs < 1:
             raise ValueError(f"n_envs must be a positive integer, not {n_envs!r}")
         self.plan = plan

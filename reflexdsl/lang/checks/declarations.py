@@ -8,7 +8,7 @@ from collections.abc import Iterator
 from reflexdsl.lang.checks.common import report
 from reflexdsl.lang.diagnostics import Diagnostic, Span, did_you_mean
 from reflexdsl.lang.frontend.syntax import reserved_words
-from reflexdsl.lang.model.bodies import BODIES
+from reflexdsl.lang.model.bodies import BODIES, body_of, body_problem
 from reflexdsl.lang.model.topology import GAIT_PHASES, GAIT_SETTINGS, TRUNK, Topology
 
 
@@ -132,15 +132,18 @@ def groups_with_same_phases(topo: Topology) -> Iterator[Diagnostic]:
 
 
 def unknown_body(topo: Topology) -> Iterator[Diagnostic]:
-    """E207: `model NAME` names a known musculoskeletal body."""
-    if topo.model is not None and topo.model not in BODIES:
-        yield report(topo, "E207", topo.decl_spans.get("model"), f"unknown model `{topo.model}`",
-                     did_you_mean(topo.model, BODIES) or "known models: " + ", ".join(BODIES))
+    """E207: `model NAME` names a known musculoskeletal body, `model "PATH"` a valid body description."""
+    problem = body_problem(topo)
+    if problem is None:
+        return
+    hint = "a body description: docs/MODEL.md, \"Bring your own model\"" if topo.model_is_file else \
+        did_you_mean(topo.model, BODIES) or "known models: " + ", ".join(BODIES)
+    yield report(topo, "E207", topo.decl_spans.get("model"), problem, hint)
 
 
 def not_in_body(topo: Topology) -> Iterator[Diagnostic]:
     """W605: with `model NAME`, the declared muscles and dofs are the body's."""
-    body = BODIES.get(topo.model) if topo.model is not None else None
+    body = body_of(topo) if body_problem(topo) is None else None
     if body is None:
         return
     for kind, decl, known in (("muscle", topo.muscles, body.muscles), ("dof", topo.dofs, body.dofs)):

@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 from reflexdsl.lang.checks.common import label, number, report
 from reflexdsl.lang.diagnostics import Diagnostic, Span, did_you_mean
-from reflexdsl.lang.model.bodies import BODIES, DEFAULT_DOFS
+from reflexdsl.lang.model.bodies import DEFAULT_DOFS, body_of, body_problem
 from reflexdsl.lang.model.topology import TRUNK, Pathway, Topology
 
 
@@ -63,7 +63,8 @@ def unknown_dof(topo: Topology) -> Iterator[Diagnostic]:
     if topo.dofs is not None:
         dofs = topo.dof_names
     else:
-        dofs = list(BODIES[topo.model].dofs if topo.model in BODIES else DEFAULT_DOFS)
+        body = body_of(topo) if body_problem(topo) is None else None
+        dofs = list(body.dofs if body is not None else DEFAULT_DOFS)
     for _block, p in topo.pathways():
         if p.window is not None and p.window.dof not in dofs:
             yield report(topo, "E307", p.window.dof_span, f"unknown degree of freedom `{p.window.dof}`",

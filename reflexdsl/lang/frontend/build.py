@@ -83,7 +83,9 @@ class _Builder:
         topo.name = str(stmt.children[1])
 
     def _model(self, stmt: Tree, topo: Topology) -> None:
-        topo.model = str(stmt.children[1])
+        token = stmt.children[1]
+        topo.model_is_file = token.type == "BODY_FILE"
+        topo.model = str(token)[1:-1] if topo.model_is_file else str(token)
 
     def _muscles(self, stmt: Tree, topo: Topology) -> None:
         topo.muscles = self.declared(stmt.children[1:])

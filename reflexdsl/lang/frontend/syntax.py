@@ -16,7 +16,7 @@ GRAMMAR = Path(__file__).with_name("reflex.lark")
 
 # How each terminal is spelled in "expected ..." messages (lark would print KW_DURING, LSQB...).
 TERMINAL_SPELLING = {
-    "NAME": "a name", "PARAM_REF": "a parameter name such as `sw.hamstrings.KL`", "CONST": "a `$constant`",
+    "NAME": "a name", "BODY_FILE": "a quoted body file such as `\"my.body.toml\"`", "PARAM_REF": "a parameter name such as `sw.hamstrings.KL`", "CONST": "a `$constant`",
     "NUMBER": "a number", "ARROW": "`<-`", "EQUAL": "`=`", "TILDE": "`~`", "COMMA": "`,`", "LPAR": "`(`",
     "RPAR": "`)`", "LSQB": "`[`", "RSQB": "`]`", "LBRACE": "`{`", "RBRACE": "`}`", "$END": "the end of the file",
 }

@@ -152,6 +152,7 @@ class Declared(Node):
 class Topology(Node):
     name: str | None = None
     model: str | None = None
+    model_is_file: bool = False  # `model "PATH"`: a body description file, relative to the topology's file
     muscles: Declared | None = None
     legs: Declared | None = None
     symmetric: bool = False

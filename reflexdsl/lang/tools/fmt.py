@@ -94,7 +94,7 @@ def _statement_code(topo: Topology, kind: str, index: int) -> str:
     if kind == "topology":
         return f"topology {topo.name}"
     if kind == "model":
-        return f"model {topo.model}"
+        return f'model "{topo.model}"' if topo.model_is_file else f"model {topo.model}"
     if kind == "muscles":
         return " ".join(["muscles", *topo.muscles.names])
     if kind == "legs":

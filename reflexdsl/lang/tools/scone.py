@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from reflexdsl.lang.diagnostics import Diagnostic, ReflexError, Span, did_you_mean, make
-from reflexdsl.lang.model.bodies import H0918
+from reflexdsl.lang.model.bodies import BODIES
 from reflexdsl.lang.model.topology import GAIT_PHASES, GAIT_SETTINGS
 from reflexdsl.lang.tools.fmt import format_text, num
 
@@ -303,12 +303,13 @@ class _Importer:
         if not muscles:
             raise ReflexError(self.diagnostics + [make("E802", self.file, Span(gsc.line, gsc.col),
                                                        "no reflexes to translate")])
-        known = all(m in H0918.muscles for m in muscles)
-        ordered = [m for m in H0918.muscles if m in muscles] if known else muscles
+        # the first registered body that has every muscle names the model, and its order orders them
+        body = next((b for b in BODIES.values() if all(m in b.muscles for m in muscles)), None)
+        ordered = [m for m in body.muscles if m in muscles] if body is not None else muscles
         out = [f"# imported from {Path(self.file).name} by `reflexdsl import-scone`",
                f"topology {name}"]
-        if known:
-            out.append("model H0918")
+        if body is not None:
+            out.append(f"model {body.name}")
         out += ["", "muscles " + " ".join(ordered), "legs r l" + (" symmetric" if symmetric else ""), "",
                 "phases " + " ".join(GAIT_PHASES)]
         out += [f"group {g} = " + " ".join(ph) for g, ph in groups.items()]

@@ -1,0 +1,127 @@
+"""Bodies as data: every registered body description loads and drives the walker; no body's names, counts or
+indices are written anywhere outside its description (envs/assets/NAME.body.toml and the files it names)."""
+
+from __future__ import annotations
+
+import io
+import tokenize
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reflexdsl.bodyfile import load_body_description, read_body_file, registered_bodies
+from reflexdsl.errors import UserError
+
+REPO = Path(__file__).resolve().parents[1]
+# code that must not know which body it drives
+BODY_FREE = [REPO / "envs", REPO / "agents", REPO / "reflexdsl"]
+# the two homes of body knowledge: the description format and the shipped-file defaults; and the trajectory
+# format's column vocabulary (OpenSim's gait coordinate names, docs/TRAJECTORY.md), which the gait analysis reads
+# and every body's recorder writes under its joints' names
+ALLOWED = {REPO / "reflexdsl" / "bodyfile.py", REPO / "reflexdsl" / "resources.py", REPO / "reflexdsl" / "trajectory.py",
+           REPO / "reflexdsl" / "protocol" / "cache.py", *(REPO / "reflexdsl" / "analysis").glob("*.py")}
+# a body's identifiers: its names for things (H0918's from its description and figures)
+BODY_WORDS = ("h0918", "InitStateH0918", "init_state_H0918", "calcn", "glut_max", "tib_ant", "rect_fem",
+              "myolegs", "glutmax", "tibant", "pelvis_tilt", "pelvis_tx", "pelvis_ty", "hip_flexion", "knee_angle",
+              "ankle_angle", "r_heel", "r_toe", "l_heel", "l_toe")
+# counts of a body: its muscles (18, 22), coordinates (9) in arrays and slices, the observation's size (121)
+BODY_COUNTS = ("18", "22", "121")
+
+
+def _python_files():
+    for root in BODY_FREE:
+        for path in sorted(root.rglob("*.py")):
+            if path not in ALLOWED and "topologies" not in path.parts:
+                yield path
+
+
+def _offences(path: Path) -> list[str]:
+    found = []
+    tokens = list(tokenize.generate_tokens(io.StringIO(path.read_text()).readline))
+    for k, tok in enumerate(tokens):
+        line = f"{path.relative_to(REPO)}:{tok.start[0]}"
+        if tok.type == tokenize.NAME and any(w.lower() in tok.string.lower() for w in BODY_WORDS):
+            found.append(f"{line}: name {tok.string}")
+        elif tok.type == tokenize.STRING:
+            text = tok.string
+            prev = tokens[k - 1] if k else None
+            docstring = prev is not None and prev.type in (tokenize.INDENT, tokenize.NEWLINE, tokenize.NL, tokenize.DEDENT)
+            # help texts and docstrings may show examples with the shipped topologies (`topologies/h0918_rs2...`)
+            cleaned = text.replace("h0918_rs2", "").replace("h0918_gh2010", "").replace("residual_h0918", "")
+            if not docstring and any(w in cleaned for w in ("h0918.xml", "init_state_H0918", "\"H0918\"", "'H0918'",
+                                                            "calcn_", "\"torso\"", "'torso'", "pelvis_tx")):
+                found.append(f"{line}: string {text[:60]}")
+        elif tok.type == tokenize.NUMBER and tok.string in BODY_COUNTS and path.parts[-2] in ("envs", "agents"):
+            found.append(f"{line}: count {tok.string}")
+    return found
+
+
+def test_no_body_is_written_outside_its_description():
+    offences = [o for path in _python_files() for o in _offences(path)]
+    assert not offences, "\n".join(offences)
+
+
+def test_the_lint_catches_a_hard_coded_body(tmp_path):
+    sample = tmp_path / "walker.py"
+    sample.write_text('import numpy as np\nx = np.zeros(18)\nh = model.body("calcn_r")\n')
+    sample.rename(tmp_path / "envs_walker.py")
+    fake = tmp_path / "envs" / "w.py"
+    fake.parent.mkdir()
+    fake.write_text('import numpy as np\nx = np.zeros(18)\nh = model.body("calcn_r")\nH0918 = 1\n')
+    global REPO
+    saved, REPO = REPO, tmp_path
+    try:
+        assert len(_offences(fake)) == 3
+    finally:
+        REPO = saved
+
+
+@pytest.mark.parametrize("name", sorted(registered_bodies()))
+def test_every_registered_body_loads_and_walks_a_control_step(name):
+    from reflexdsl.envs.model import load_body
+    from reflexdsl.envs.walker import InitialState, Walker
+
+    body = load_body(name)
+    desc = body.description
+    assert body.muscle_names == desc.muscle_names() and body.n_muscles == len(desc.muscles) * 2
+    assert body.observation.dim == 4 * body.n_muscles + 13 + 2 * len(body.coordinates) + body.n_muscles
+    walker = Walker(None, model=body)
+    walker.reset(InitialState(position_noise=0.01, velocity_noise=0.05), 1.2, np.random.default_rng(0))
+    assert walker.h.lowest_contact_height(walker.data) == pytest.approx(0.0, abs=1e-9)  # feet just touching
+    assert walker.control_step(excitation=np.full(body.n_muscles, 0.05))
+    assert np.isfinite(walker.sensors["length"]).all() and np.isfinite(walker.foot_force).all()
+
+
+def test_a_body_description_is_checked_field_by_field(tmp_path):
+    good = (registered_bodies()["H0918"]).read_text()
+    cases = {
+        "format = \"reflexdsl-body 1\"": ("format = \"reflexdsl-body 9\"", "not a body description"),
+        "leg_length_m = 0.826": ("leg_length_m = \"0.826\"", "leg_length_m: Input should be a valid number"),
+        "legs = [\"r\", \"l\"]": ("legs = [\"r\", \"r\"]", "legs must be two different suffixes"),
+        "kind = \"hill\"": ("kind = \"rubber\"", "muscle_sensors.kind"),
+    }
+    for old, (new, message) in cases.items():
+        path = tmp_path / "x.body.toml"
+        path.write_text(good.replace(old, new, 1))
+        with pytest.raises(UserError, match=message):
+            read_body_file(path)
+    path.write_text("not = [toml")
+    with pytest.raises(UserError, match="not a TOML body description"):
+        read_body_file(path)
+    with pytest.raises(UserError, match="unknown body 'H0919'"):
+        load_body_description("H0919")
+
+
+def test_a_description_naming_what_the_model_lacks_is_refused(tmp_path):
+    from reflexdsl.envs.model import BodyError, load_body
+
+    source = registered_bodies()["H0918"]
+    text = source.read_text().replace('trunk = "torso"', 'trunk = "thorax"')
+    path = source.parent / "tmp_thorax.body.toml"  # beside the MJCF it names
+    try:
+        path.write_text(text)
+        with pytest.raises(BodyError, match="the model has no body 'thorax'"):
+            load_body(path)
+    finally:
+        path.unlink()
