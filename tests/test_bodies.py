@@ -125,3 +125,57 @@ def test_a_description_naming_what_the_model_lacks_is_refused(tmp_path):
             load_body(path)
     finally:
         path.unlink()
+
+
+def _rs2_on(model_line: str) -> str:
+    text = (REPO / "topologies" / "myolegs22_rs2.reflex").read_text()
+    return text.replace("model myolegs22", model_line, 1)
+
+
+def test_a_topology_names_its_own_body_by_path(tmp_path):
+    """`model "PATH"` (relative to the topology file): checked, compiled, and the walker runs that body."""
+    import reflexdsl
+    from reflexdsl.envs.model import body_of
+
+    own = tmp_path / "bodies" / "my_leg.body.toml"
+    own.parent.mkdir()
+    source = registered_bodies()["myolegs22"].read_text().replace('name = "myolegs22"', 'name = "my_leg"')
+    own.write_text(source)
+    topology = tmp_path / "my_leg_rs2.reflex"
+    topology.write_text(_rs2_on('model "bodies/my_leg.body.toml"'))
+    topo = reflexdsl.load(topology)
+    assert topo.model == "bodies/my_leg.body.toml" and topo.model_is_file
+    kernel = reflexdsl.compile(topo)
+    assert kernel.model == str(own) and body_of(kernel).name == "my_leg"
+    from reflexdsl.lang.tools.fmt import format_text
+
+    assert 'model "bodies/my_leg.body.toml"' in format_text(topology.read_text(), str(topology))
+
+
+def test_a_bad_model_file_is_e207_and_a_muscle_it_lacks_w605(tmp_path, capsys):
+    from reflexdsl.cli import main
+
+    missing = tmp_path / "missing.reflex"
+    missing.write_text(_rs2_on('model "nowhere.body.toml"'))
+    assert main(["check", str(missing)]) == 1
+    err = capsys.readouterr()
+    assert "E207" in err.out + err.err and "no such body description" in err.out + err.err
+    lacking = tmp_path / "lacking.reflex"
+    lacking.write_text(_rs2_on("model H0918"))  # myolegs22's muscles on H0918: edl is not H0918's
+    main(["check", str(lacking)])
+    err = capsys.readouterr()
+    assert "W605" in err.out + err.err and "model H0918 has no muscle `edl`" in err.out + err.err
+
+
+def test_the_body_command(capsys, fails):
+    from reflexdsl.cli import main
+
+    assert main(["body", "list"]) == 0
+    out = capsys.readouterr().out
+    assert "H0918" in out and "myolegs22" in out and "assist-sim 1.0.0" in out
+    assert main(["body", "show", "H0918"]) == 0
+    out = capsys.readouterr().out
+    assert "observation   121 values" in out and "mass          74.53 kg" in out
+    fails(["body", "show", "H0919"], 2, "unknown body 'H0919'", "known bodies: H0918, myolegs22")
+    fails(["body", "show"], 2, "needs a body")
+    fails(["body", "frobnicate"], 2, "invalid choice")
