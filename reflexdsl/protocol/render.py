@@ -17,22 +17,33 @@ def crop_aspect(width: int, height: int) -> float:
 
 
 class TrajectoryRenderer:
-    """`body`: the body the trajectories were recorded on (a registered name; None: the default body)."""
+    """Frames of recorded trajectories, each drawn on the body it was recorded on (its meta's `body`; older
+    recordings, which have none, on the default body): one walker and renderer per body, made on first use."""
 
-    def __init__(self, width: int, height: int, body: str | None = None):
+    def __init__(self, width: int, height: int):
         import mujoco
 
-        from reflexdsl.envs.render import WalkerRenderer
-        from reflexdsl.envs.walker import Walker
-
         self._mujoco = mujoco
-        self.walker = Walker(None, model=body)
-        self.renderer = WalkerRenderer(self.walker, width, height)
-        # no shadows: in a still, the legs' shadow on the floor reads as a drawn arrow
-        self.renderer.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        self.size = (width, height)
+        self._bodies: dict[str, tuple] = {}
+
+    def _for(self, body: str):
+        if body not in self._bodies:
+            from reflexdsl.envs.render import WalkerRenderer
+            from reflexdsl.envs.walker import Walker
+
+            walker = Walker(None, model=body)
+            renderer = WalkerRenderer(walker, *self.size)
+            # no shadows: in a still, the legs' shadow on the floor reads as a drawn arrow
+            renderer.renderer.scene.flags[self._mujoco.mjtRndFlag.mjRND_SHADOW] = False
+            self._bodies[body] = (walker, renderer)
+        return self._bodies[body]
 
     def frame(self, traj: Trajectory, t: float, arrow: bool = False, crop: bool = False) -> np.ndarray:
-        w, mujoco = self.walker, self._mujoco
+        from reflexdsl.resources import DEFAULT_BODY
+
+        mujoco = self._mujoco
+        w, renderer = self._for(str(traj.meta.get("body", DEFAULT_BODY)))
         k = int(np.clip(np.searchsorted(traj.time, t), 0, len(traj.time) - 1))
         h, d = w.h, w.data
         h.place(w.model, d, np.array([traj[c][k] for c in h.coordinates]), np.zeros(len(h.coordinates)), None)
@@ -42,7 +53,7 @@ class TrajectoryRenderer:
         d.xfrc_applied[w.torso, 0] = -force
         w.push_active = force > 0
         mujoco.mj_forward(w.model, d)
-        image = self.renderer.frame()
+        image = renderer.frame()
         if crop:  # the walker fills the middle of the side camera's view: drop the empty sides and sky
             height, width = image.shape[:2]
             top, bottom, left, right = CROP
@@ -50,7 +61,9 @@ class TrajectoryRenderer:
         return image
 
     def close(self) -> None:
-        self.renderer.close()
+        for _walker, renderer in self._bodies.values():
+            renderer.close()
+        self._bodies.clear()
 
     def __enter__(self):
         return self
