@@ -1,11 +1,11 @@
-"""`reflexdsl bench kernel|env|eval|train`: run a benchmark of reflexdsl.bench and print its rows as a table, or with
+"""`reflexdsl bench kernel|env|body|eval|train`: run a benchmark of reflexdsl.bench and print its rows as a table, or with
 `--json` as one JSON document on stdout. Record results in docs/PERFORMANCE.md with the date and the machine."""
 
 from __future__ import annotations
 
-from . import env, eval, kernel, train  # noqa: A004
+from . import body, env, eval, kernel, train  # noqa: A004
 
-TARGETS = (kernel, env, eval, train)
+TARGETS = (kernel, env, body, eval, train)
 
 
 def register(subparsers) -> None:
