@@ -104,25 +104,29 @@ def run(args) -> dict:
             exo_bool=config["exo_bool"], fixed_exo=config["fixed_exo"], n_points=config["n_points"],
             use_4param_spline=config["use_4param_spline"], max_torque=config["max_torque"], model=config["model"])
 
-    runs.append(_measure("its model", its_model, args.seconds, args.repeats, clock, dict(
+    runs.append(_measure("its model", _quiet(its_model), args.seconds, args.repeats, clock, dict(
         model_file=_model_file(peer, config), params_file=os.path.relpath(params_path, peer),
         config_file=os.path.relpath(bat_path, peer), exo=bool(config["exo_bool"]), delayed=bool(config["delayed"]))))
     if args.ours_mjcf:
         if not os.path.isfile(args.ours_mjcf):
             raise PeerError(f"{args.ours_mjcf}: no such MJCF")
         with tempfile.TemporaryDirectory(prefix="myoassist_ours_") as folder:
-            adapted = _adapt(args.ours_mjcf, folder)
-
             def our_model():
                 return myoLeg_reflex(
                     sim_time=max(20, int(args.seconds) + 1), control_params=params[:REFLEX_AND_POSE],
                     mode=config["mode"], init_pose=config["init_pose"], slope_deg=0, delayed=config["delayed"],
-                    exo_bool=False, model="custom", model_path=adapted)
+                    exo_bool=False, model="custom", model_path=_adapt(args.ours_mjcf, folder))
 
-            runs.append(_measure("our MJCF", our_model, args.seconds, args.repeats, clock, dict(
-                model_file=os.path.abspath(args.ours_mjcf), params_file=os.path.relpath(params_path, peer)
-                + f" (its first {REFLEX_AND_POSE} values)", config_file=os.path.relpath(bat_path, peer),
-                exo=False, delayed=bool(config["delayed"]))))
+            try:
+                env = _quiet(our_model)
+            except Exception as exc:  # noqa: BLE001  (a model the interface cannot drive: say why, run the rest)
+                runs.append({"name": "our MJCF", "model_file": os.path.abspath(args.ours_mjcf),
+                             "skipped": f"MyoAssist's interface refuses it: {type(exc).__name__}: {exc}"[:300]})
+            else:
+                runs.append(_measure("our MJCF", env, args.seconds, args.repeats, clock, dict(
+                    model_file=os.path.abspath(args.ours_mjcf), params_file=os.path.relpath(params_path, peer)
+                    + f" (its first {REFLEX_AND_POSE} values)", config_file=os.path.relpath(bat_path, peer),
+                    exo=False, delayed=bool(config["delayed"]))))
     return {"peer": peer, "commit": _commit(peer), "python": sys.executable, "versions": _versions(),
             "clock": "wall-clock" if args.wall else "process CPU", "seconds": args.seconds, "repeats": args.repeats,
             "runs": runs}
@@ -175,7 +179,10 @@ def _adapt(mjcf: str, folder: str) -> str:
             raise PeerError(f"{mjcf}: no body calcn_{side} to put the foot sites on")
         calcn.add_site(name=f"{side}_heel_btm", pos=[0.01, -0.008, sign * 0.01], size=[0.01, 0, 0])
         calcn.add_site(name=f"{side}_toe_btm", pos=[0.17, -0.003, sign * 0.01], size=[0.01, 0, 0])
-    spec.body("pelvis").add_site(name="pelvis", size=[0.02, 0, 0])
+    pelvis = spec.body("pelvis")
+    if pelvis is None:
+        raise PeerError(f"{mjcf}: no body pelvis to put the pelvis site on")
+    pelvis.add_site(name="pelvis", size=[0.02, 0, 0])
     spec.worldbody.add_site(name="pelvis_target", size=[0.02, 0, 0], pos=[0, 0, 0.92])
     spec.worldbody.add_geom(name="terrain", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.1, 0.1, 0.1], pos=[0, 0, -10],
                             contype=0, conaffinity=0)
@@ -187,14 +194,18 @@ def _adapt(mjcf: str, folder: str) -> str:
 
 
 # ---------------------------------------------------------------------------------------------- timing
-def _measure(name: str, make, seconds: float, repeats: int, clock, about: dict) -> dict:
+def _quiet(make):
+    """make(), its prints (the interface prints on a parameter-count mismatch) kept off standard output."""
     import contextlib
     import io
 
+    with contextlib.redirect_stdout(io.StringIO()):
+        return make()
+
+
+def _measure(name: str, env, seconds: float, repeats: int, clock, about: dict) -> dict:
     import mujoco
 
-    with contextlib.redirect_stdout(io.StringIO()):  # the interface prints on a parameter-count mismatch
-        env = make()
     sim = env.env.unwrapped.sim
     m, d = sim.model.ptr, sim.data.ptr
     control_dt, frame_skip = float(env.dt), int(env.frame_skip)

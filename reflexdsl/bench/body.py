@@ -265,6 +265,8 @@ def peer_rows(peer: Peer) -> list[Row]:
     """Two rows per driver run: its controller loop and raw mj_step of the same model."""
     rows = []
     for run in peer.runs:
+        if run.get("skipped"):  # the driver could not run it (say, a body whose muscles MyoAssist does not name)
+            continue
         ours = run["name"] == "our MJCF"
         walk = Walk(**{k: run["walk"][k] for k in ("seconds", "distance_m", "fell")}) if run.get("walk") else None
         common = dict(side="MyoAssist", model=run["model_file"], control_dt_ms=run["control_dt_ms"],
@@ -305,6 +307,8 @@ def comparisons(rows: list[Row]) -> list[Comparison]:
     for name, ours, theirs, unit, goal in pairs:
         if ours in by_name and theirs in by_name:
             a, b = getattr(by_name[ours], unit), getattr(by_name[theirs], unit)
+            if a is None or b is None:  # other_us before set_other_time
+                continue
             found.append(Comparison(name, ours, theirs, unit, b / a if unit == "other_us" else a / b, goal))
     return found
 

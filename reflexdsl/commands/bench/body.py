@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import shutil
 
 from reflexdsl.bench import body as bench
 from reflexdsl.errors import UserError
@@ -47,7 +48,8 @@ def _body(given: str | None) -> str:
     from reflexdsl.bodyfile import load_body_description, registered_bodies
 
     if given is not None:
-        return load_body_description(given).name if "/" not in given and not given.endswith(".toml") else given
+        desc = load_body_description(given)  # unknown name: exit 2; a path that does not load: exit 1
+        return given if "/" in given or given.endswith(".toml") else desc.name
     for name, path in registered_bodies().items():
         build = load_body_description(path).build
         if build is not None and build.recipe == "assist_sim":
@@ -66,6 +68,12 @@ def _check(args) -> str:
             message, code = problem
             raise UserError(message, hint="clone neumovelab/myoassist and pass its folder (docs/PERFORMANCE.md)",
                             exit_code=code)
+        python = bench.peer_python(args.peer, args.peer_python)
+        if shutil.which(python) is None:
+            raise UserError(f"the peer's python {python} is not an executable", hint=f"--peer-python, "
+                            f"${bench.ENV_PYTHON} or PATH/.venv/bin/python (docs/PERFORMANCE.md)", exit_code=1)
+    elif args.peer_python is not None:
+        raise UserError("--peer-python needs --peer")
     return _body(args.body)
 
 
@@ -114,6 +122,9 @@ def _print(result: bench.BodyBench) -> None:
         versions = ", ".join(f"{k} {v}" for k, v in p.versions.items())
         print(f"peer: {p.checkout}" + (f" at {p.commit[:12]}" if p.commit else "") + f"; {p.python} ({versions})")
         for run in p.runs:
+            if run.get("skipped"):
+                print(f"  {run['name']}: not run: {run['skipped']}")
+                continue
             print(f"  {run['name']}: {run['model_file']}; {run['params_file']}; exo {'on' if run['exo'] else 'off'}, "
                   f"neural delays {'on' if run['delayed'] else 'off'}, warm start "
                   f"{'on' if run['warmstart'] else 'off'}")
