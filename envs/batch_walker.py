@@ -133,6 +133,7 @@ class BatchWalker:
         }
         self._scratch = np.zeros((E, n))
         self.phase = np.zeros((E, 2), dtype=np.int64)  # the kernel's input: the gait phases of the last step
+        self.target_speed = np.full(E, np.nan)  # m/s per env, as Walker.target_speed (recorded)
         self.excitation = np.zeros((E, n))
         self.prev_excitation = np.zeros((E, n))
         self.foot_force = np.zeros((E, 2, 2))
@@ -213,6 +214,7 @@ class BatchWalker:
         for k, e in enumerate(index):
             d = self.datas[e]
             act = reset_state(self.h, self.models[e], d, inits[k] or InitialState(), float(speeds[k]), rngs[k])
+            self.target_speed[e] = float(speeds[k])
             self.excitation[e] = act
             self.prev_excitation[e] = act
             self._warning_counts[e] = warning_counts(d)
@@ -277,7 +279,8 @@ class BatchWalker:
                 self.push_active[e] = force > 0
             if recorders is not None and recorders[e] is not None:
                 recorders[e].record_state(self.h, d, self.time[e], self.foot_force[e], self.phase[e], self.torso,
-                                          excitation, None if residual is None else residual[e])
+                                          excitation, None if residual is None else residual[e],
+                                          float(self.target_speed[e]))
             step(m, d, n)
             take(columns, None, row, "clip")  # every reading at once; mode clip: out= is not buffered
             times[e] = d.time

@@ -29,6 +29,7 @@ from .observation import ObservationLayout
 from .randomization import Randomization
 from .recorder import Recorder
 from .reward import TERMS, RewardWeights, reward_terms
+from .speed import SpeedFollower, SpeedSchedule
 from .walker import InitialState, Push, Walker
 
 MODES = ("reflex", "residual", "direct")
@@ -48,12 +49,22 @@ def default_controller(body, topology, params):
     return TOPOLOGIES / desc.defaults.topology, params if params is not None or shipped is None else TOPOLOGIES / shipped
 
 
-def compile_controller(topology, params=None, residual=None, dt: float = 0.005):
-    """Load and compile a topology (path, text-loaded Topology or kernel), then apply a parameter file.
+def compile_controller(topology, params=None, residual=None, dt: float = 0.005, speed: float | None = None):
+    """Load and compile a topology (path, text-loaded Topology or kernel), then apply a parameter file (a
+    per-speed file, or a speed family at `speed`).
 
-    Returns (kernel, extra) where extra is the parameter file's free-form section ({} without one).
+    Returns (kernel, extra) where extra is the parameter file's free-form section ({} without one; a family's
+    with its initial-state entries at `speed`).
     """
+    kernel, family = load_controller(topology, params, residual, dt, speed)
+    return kernel, (family.extra_at(speed) if family is not None else {})
+
+
+def load_controller(topology, params=None, residual=None, dt: float = 0.005, speed: float | None = None):
+    """`compile_controller`, returning (kernel, the parameter file as a ParamFamily or None). A per-speed file
+    is a family of one knot, applied as it is; a family of several knots needs `speed` (ValueError)."""
     import reflexdsl
+    from reflexdsl.lang.tools.paramfile import read_family
 
     if hasattr(topology, "step") and hasattr(topology, "param_names"):
         kernel = topology
@@ -61,14 +72,15 @@ def compile_controller(topology, params=None, residual=None, dt: float = 0.005):
     else:
         topo = reflexdsl.load(topology) if isinstance(topology, (str, Path)) else topology
         kernel = reflexdsl.compile(topo, dt=dt, n_envs=1, residual=residual)
-    extra: dict[str, Any] = {}
+    family = None
     if params is not None:
         if topo is None:
             raise ValueError("a parameter file needs the topology, not a precompiled kernel")
-        param_file = reflexdsl.read_params(params, topo)
-        param_file.apply(kernel)
-        extra = dict(param_file.extra)
-    return kernel, extra
+        family = read_family(params, topo)
+        if family.varies and speed is None:
+            raise ValueError(f"{params} is a speed family: give the target speed to take its parameters at")
+        family.apply(kernel, speed)
+    return kernel, family
 
 
 # limits of the env's arguments (check_env_arguments); the noise limits are `walk --noise`'s: more starts in a fall
@@ -198,6 +210,24 @@ def check_mode(mode) -> None:
 def check_target_speed(target_speed) -> None:
     if not (isinstance(target_speed, numbers.Real) and target_speed > 0 and math.isfinite(target_speed)):
         raise ValueError(f"target speed must be a positive number of m/s, got {target_speed}")
+
+
+def target_schedule(target_speed) -> SpeedSchedule:
+    """The target speed as a schedule (envs/speed.py): a positive number (constant), a `SpeedSchedule` or a
+    profile string such as "0.8@0,1.2@10~2,0.8@20~2"; ValueError otherwise."""
+    if isinstance(target_speed, SpeedSchedule | str):
+        return SpeedSchedule.of(target_speed)
+    check_target_speed(target_speed)
+    return SpeedSchedule.constant(float(target_speed))
+
+
+def check_schedule(schedule: SpeedSchedule, family, duration_s: float) -> None:
+    """ValueError for a schedule that changes at or after the end of the episode, or a target outside the knot
+    range of a speed family of several knots (a per-speed file takes any target, as it always did)."""
+    schedule.check_within(duration_s)
+    if family is not None and family.varies:
+        lo, hi = family.speed_range
+        schedule.check_within(duration_s, lo, hi, f"the knots of the speed family {family.path}")
 
 
 def episode_start(extra: dict, position_noise: float, velocity_noise: float,
@@ -340,15 +370,19 @@ class WalkEnv(gym.Env):
             weakness=weakness, record=record, render_mode=render_mode, render_size=render_size,
             init_offsets=init_offsets, pelvis_height_offset=pelvis_height_offset, swap_legs=swap_legs,
             randomize=randomize, body=body))
-        check_target_speed(target_speed)
+        self.speed_schedule = target_schedule(target_speed)
         self.mode = mode
-        self.target_speed = float(target_speed)
+        self.target_speed = float(self.speed_schedule.initial)  # at the reset; speed_schedule.at(t) after
         self.duration_s = float(duration_s)
         self.frame_skip = int(frame_skip)
         self.render_mode = render_mode
         self.render_size = render_size
         topology, params = default_controller(body, topology, params)
-        self.kernel, extra = compile_controller(topology, params, residual, control_dt)
+        self.kernel, self.family = load_controller(topology, params, residual, control_dt, self.target_speed)
+        check_schedule(self.speed_schedule, self.family, self.duration_s)
+        extra = self.family.extra_at(self.target_speed) if self.family is not None else {}
+        self.follower = SpeedFollower(self.speed_schedule, self.family)
+        self._start_params = self.kernel.params.copy() if self.follower.active else None
         self.param_extra = extra
         self.body = body_of(self.kernel, body)
         self.walker = Walker(self.kernel if mode != "direct" else None, control_dt=control_dt, weakness=weakness,
@@ -388,6 +422,9 @@ class WalkEnv(gym.Env):
             strength, pushes, scenario = drawn
             self.walker.set_strength(strength)
             self.walker.pushes = self._base_pushes + pushes
+        if self._start_params is not None:  # a family that followed a schedule: back to its start speed
+            self.kernel.params = self._start_params
+        self.follower.reset()
         self.walker.reset(init, self.target_speed, self.np_random)
         self._steps = 0
         self._delta_p[:] = 0.0
@@ -415,7 +452,10 @@ class WalkEnv(gym.Env):
             excitation = direct_input(action)
         prev_excitation = walker.excitation.copy()
         alive = True
+        follow = self.follower.active or not self.speed_schedule.is_constant
         for _ in range(self.frame_skip):
+            if follow:
+                self._follow_target()
             alive = walker.control_step(residual=residual, excitation=excitation)
             if not alive:
                 break
@@ -438,11 +478,23 @@ class WalkEnv(gym.Env):
             info["error"] = error
         return obs, reward, terminated, truncated, info
 
+    def _follow_target(self) -> None:
+        """Before a control step: the target in force, and the family's parameters at it."""
+        w = self.walker
+        w.target_speed = self.speed_schedule.at(w.time)
+        params = self.follower.params_at(w.time)
+        if params is not None:
+            w.set_controller_params(params)
+
+    def current_target(self) -> float:
+        """The target speed now (the reward's v*): the schedule at the walker's time."""
+        return self.speed_schedule.at(self.walker.time)
+
     def _reward_terms(self, prev_excitation: np.ndarray, comv: np.ndarray) -> dict[str, float]:
         w = self.walker
         residual = self.mode == "residual"
         return walker_reward_terms(self.weights, w.h, w.data, comv, w.contact_load(), w.excitation, prev_excitation,
-                                   self.target_speed, self.action_dim, self._delta_p if residual else None,
+                                   self.current_target(), self.action_dim, self._delta_p if residual else None,
                                    self._prev_delta_p if residual else None)
 
     def _info(self, terms: dict[str, float], com: np.ndarray, comv: np.ndarray) -> dict[str, Any]:
@@ -463,6 +515,8 @@ class WalkEnv(gym.Env):
             raise RuntimeError("create the env with record=True to record trajectories")
         base = {"body": self.body.name, "body_weight_N": self.walker.h.body_weight, "target_speed_m_s": self.target_speed,
                 "mode": self.mode, "control_dt": self.walker.control_dt}
+        if not self.speed_schedule.is_constant:
+            base["speed_profile"] = self.speed_schedule.text()
         base.update(meta or {})
         return self.recorder.trajectory(base)
 
@@ -481,4 +535,4 @@ class WalkEnv(gym.Env):
             self._renderer = None
 
 
-__all__ = ["WalkEnv", "ObservationLayout", "MODES", "compile_controller"]
+__all__ = ["WalkEnv", "ObservationLayout", "MODES", "compile_controller", "load_controller", "SpeedSchedule"]

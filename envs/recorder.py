@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from reflexdsl.trajectory import Trajectory
@@ -28,15 +30,17 @@ class Recorder:
             names += [f"{m}.{kind}" for m in b.muscle_names]
         names += [f"limit_torque.{dof}" for dof in b.leg_dofs]
         names += [f"residual.{r}" for r in self.residual_names]
+        names += ["target_speed"]
         return names
 
     def record(self, walker, residual: np.ndarray | None) -> None:
         self.record_state(walker.h, walker.data, walker.time, walker.foot_force, walker.phase[0], walker.torso,
-                          walker.excitation, residual)
+                          walker.excitation, residual, walker.target_speed)
 
     def record_state(self, h, d, time: float, foot_force: np.ndarray, phase: np.ndarray, torso: int,
-                     excitation: np.ndarray, residual: np.ndarray | None) -> None:
-        """One row from one walker's data `d` and readings (a `Walker`'s, or one env's of a `BatchWalker`)."""
+                     excitation: np.ndarray, residual: np.ndarray | None, target_speed: float = math.nan) -> None:
+        """One row from one walker's data `d` and readings (a `Walker`'s, or one env's of a `BatchWalker`), and
+        the target speed in force during the step (the last column, `target_speed`)."""
         com, comv = h.com(d)
         n = h.n_muscles
         row = np.concatenate([
@@ -49,6 +53,7 @@ class Recorder:
             excitation, d.act[:n], -d.actuator_force[:n],
             h.limit_torques(d),
             (np.asarray(residual).reshape(-1) if residual is not None else np.zeros(len(self.residual_names))),
+            [target_speed],
         ])
         self.rows.append(row)
 

@@ -50,7 +50,7 @@ from .env import (
     action_space_of,
     check_env_arguments,
     check_mode,
-    check_target_speed,
+    check_schedule,
     default_controller,
     direct_input,
     draw_episode,
@@ -58,12 +58,14 @@ from .env import (
     observe,
     residual_names_of,
     reward_action_dim,
+    target_schedule,
 )
 from .gait_phase import GaitThresholds
 from .model import Body, body_of
 from .randomization import Randomization
 from .recorder import Recorder
 from .reward import TERMS, RewardWeights, terms_from_sums
+from .speed import SpeedFollower, SpeedSchedule
 from .walker import InitialState, Push, strength_of
 
 # what one env of the vector env may set for itself (per_env, configure); the rest is shared
@@ -91,6 +93,12 @@ class _EnvSettings:
     randomization: Randomization | None
     strength: np.ndarray  # Fmax scales, one per muscle (weakness)
     pushes: list[Push]
+    schedule: SpeedSchedule | None = None  # the target over the episode (target_speed: its start)
+    family: Any = None  # the parameter file as a ParamFamily (None: the nominal)
+
+    @property
+    def scheduled(self) -> bool:
+        return self.schedule is not None and not self.schedule.is_constant
 
 
 class WalkVectorEnv(VectorEnv):
@@ -163,6 +171,7 @@ class WalkVectorEnv(VectorEnv):
         self._running = np.zeros(n, dtype=bool)  # reset, not ended: stepped by `step`
         self._autoreset = np.zeros(n, dtype=bool)  # NEXT_STEP: ended at the last step, reset at the next
         self._rngs: list[np.random.Generator | None] = [None] * n
+        self._followers: list[SpeedFollower | None] = [None] * n  # envs whose target follows a schedule
         self._zero_actions = np.zeros((n, self.single_action_space.shape[0]))  # reflex mode: (n, 0)
 
     # ------------------------------------------------------------------ settings
@@ -172,13 +181,16 @@ class WalkVectorEnv(VectorEnv):
         s = settings
         try:
             check_env_arguments(checked)
-            check_target_speed(s["target_speed"])
-            params, extra = self._params_of(s["params"])
+            schedule = target_schedule(s["target_speed"])
+            family = self._params_of(s["params"])
+            check_schedule(schedule, family, float(s["duration_s"]))
+            params = family.vector(schedule.initial) if family is not None else self._nominal
+            extra = family.extra_at(schedule.initial) if family is not None else {}
             return _EnvSettings(
-                settings=dict(s), params=params,
+                settings=dict(s), params=params, schedule=schedule, family=family,
                 init=episode_start(extra, s["position_noise"], s["velocity_noise"], s["init_offsets"],
                                    s["pelvis_height_offset"], s["swap_legs"]),
-                target_speed=float(s["target_speed"]),
+                target_speed=float(schedule.initial),
                 max_steps=int(round(float(s["duration_s"]) / (self.control_dt * self.frame_skip))),
                 weights=RewardWeights.from_mapping(s["reward"] or {}), random_swap=s["random_swap"],
                 randomization=Randomization.from_mapping(s["randomize"], self.body.muscle_names)
@@ -187,18 +199,18 @@ class WalkVectorEnv(VectorEnv):
         except ValueError as exc:
             raise ValueError(f"{where}{exc}") from None
 
-    def _params_of(self, params) -> tuple[np.ndarray, dict]:
-        """(parameter vector, the file's extra section) of a parameter file, each file read once; None: nominal."""
-        import reflexdsl
+    def _params_of(self, params):
+        """A parameter file as a ParamFamily (a per-speed file: a family of one knot), each file read once;
+        None: the nominal."""
+        from reflexdsl.lang.tools.paramfile import read_family
 
         if params is None:
-            return self._nominal, {}
+            return None
         if not isinstance(params, str | Path):
             raise ValueError(f"params must be the path of a parameter file, got {params!r}")
         key = str(params)
         if key not in self._param_files:
-            file = reflexdsl.read_params(params, self._topology)
-            self._param_files[key] = (file.vector(), dict(file.extra))
+            self._param_files[key] = read_family(params, self._topology)
         return self._param_files[key]
 
     def configure(self, env: int, **settings) -> None:
@@ -257,6 +269,9 @@ class WalkVectorEnv(VectorEnv):
                 self._rngs[e] = seeding.np_random()[0]
             env, rng = self._envs[e], self._rngs[e]
             kernel.set_params(env.params, envs=[e])
+            self._followers[e] = SpeedFollower(env.schedule, env.family) if env.scheduled else None
+            if self._followers[e] is not None:
+                self._followers[e].reset()
             if self.mode == "direct":
                 w.set_gait(e, self._gait_of(e))
             init, drawn = draw_episode(rng, env.init, env.random_swap, env.randomization, env.strength,
@@ -304,8 +319,11 @@ class WalkVectorEnv(VectorEnv):
         elif mode == "direct":
             excitation = np.where(running[:, None], direct_input(actions), 0.0)
         prev_excitation = w.excitation.copy()
+        scheduled = [e for e in np.flatnonzero(running).tolist() if self._followers[e] is not None]
         if running.any():
             for _ in range(self.frame_skip):
+                if scheduled:
+                    self._follow_targets(scheduled)
                 w.step(residual=residual, excitation=excitation)
                 if not w.active.any():
                     break
@@ -345,6 +363,19 @@ class WalkVectorEnv(VectorEnv):
             self._reset_envs(index, [None] * n, _Infos(n))
             out["final_obs"], out["_final_obs"] = final, ended.copy()
         return self._obs.copy(), rewards, terminated, truncated, out
+
+    def _follow_targets(self, envs: list[int]) -> None:
+        """WalkEnv._follow_target for each scheduled env still walking: the target now, the family's parameters."""
+        w = self.walkers
+        for e in envs:
+            if not w.active[e]:
+                continue
+            t = float(w.time[e])
+            w.target_speed[e] = self._envs[e].schedule.at(t)
+            params = self._followers[e].params_at(t)
+            if params is not None and self.mode != "direct":
+                self.kernel.set_params(params, envs=[e])
+                w.set_gait(e, self._gait_of(e))
 
     def _com(self) -> tuple[np.ndarray, np.ndarray]:
         """Every env's COM position and velocity (x, y) from its last readings, as Body.com reads them."""
@@ -389,7 +420,8 @@ class WalkVectorEnv(VectorEnv):
         for e in index:
             env = self._envs[e]
             t = terms_from_sums(
-                env.weights, vx=vx[e], target_speed=env.target_speed, contact_load=w.contact_load(e),
+                env.weights, vx=vx[e], target_speed=env.schedule.at(float(w.time[e])) if env.scheduled
+                else env.target_speed, contact_load=w.contact_load(e),
                 excitation_change=excitation_change[e], muscles=self.body.n_muscles, active_muscles=float(active[e]),
                 action_dim=self.action_dim, joint_limit=joint_limit[e], pitch=pitch[e], pitch_rate=pitch_rate[e],
                 vy=vy[e], residual_change=None if residual is None else residual[e])
@@ -438,6 +470,8 @@ class WalkVectorEnv(VectorEnv):
             raise RuntimeError("create the vector env with record=True to record trajectories")
         base = {"body": self.body.name, "body_weight_N": self.walkers.h.body_weight, "target_speed_m_s": self._envs[e].target_speed,
                 "mode": self.mode, "control_dt": self.control_dt}
+        if self._envs[e].scheduled:
+            base["speed_profile"] = self._envs[e].schedule.text()
         base.update(meta or {})
         return self.recorders[e].trajectory(base)
 

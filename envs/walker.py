@@ -220,9 +220,16 @@ class Walker:
         self.push_active = False
         self.time = 0.0
         self.control_steps = 0
+        self.target_speed = math.nan  # m/s, the target in force (reset; a speed schedule's caller updates it)
         self.error: str | None = None
         self.recorder: Recorder | None = None
         self._warning_counts = np.zeros(len(_BAD_WARNINGS), dtype=np.int64)
+
+    def set_controller_params(self, params: np.ndarray) -> None:
+        """New kernel parameters mid-episode (a speed family following its target): the kernel's and the gait
+        thresholds that follow them; the sensor history and gait phases go on."""
+        self.kernel.params = params
+        self.gait.thresholds = GaitThresholds.from_mapping(dict(self.kernel.gait))
 
     def set_strength(self, strength: np.ndarray) -> None:
         """Scale each muscle's Fmax (one value per muscle, 1 = nominal) from now on, the sensors' constants with it."""
@@ -234,6 +241,7 @@ class Walker:
               rng: np.random.Generator | None = None) -> None:
         init = init or InitialState()
         act = reset_state(self.h, self.model, self.data, init, target_speed, rng)
+        self.target_speed = float(target_speed)
         self.time = 0.0
         self.control_steps = 0
         self.error = None

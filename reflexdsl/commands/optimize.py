@@ -19,6 +19,9 @@ EXAMPLES = """examples:
   reflexdsl optimize topologies/h0918_rs2.reflex --speed 1.2 --generations 600 --resume --out ...   # continue
   reflexdsl optimize topologies/h0918_rs2.reflex --speed 1.0 --init topologies/h0918_rs2.speed1.2.params.json --out ...
   reflexdsl optimize topologies/h0918_rs2.reflex --backend ray --workers 8 --out ...   # pip install '.[ray]'
+  reflexdsl optimize topologies/h0918_rs2.reflex --family 0.6,0.8,1.0,1.2,1.4 --free-knots 0.6,1.4 \
+      --init topologies/h0918_rs2.speeds.params.json --family-speeds 0.6,0.7,1.3,1.4 \
+      --family-schedule 0.8@0,1.2@4~1,0.8@7~1 --out my.speeds.params.json   # a speed family, jointly
 """
 
 
@@ -30,7 +33,7 @@ def register(subparsers) -> None:
                     "is written every generation; Ctrl-C saves before exiting; --resume continues.",
         epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("topology", help="a .reflex topology file")
-    p.add_argument("--speed", type=float, required=True, help="target walking speed, m/s")
+    p.add_argument("--speed", type=float, help="target walking speed, m/s (required without --family)")
     p.add_argument("--out", required=True, help="parameter file to write (FILE.params.json)")
     p.add_argument("--generations", type=int, default=300, help="total generations (default 300)")
     p.add_argument("--popsize", type=int, help="population size (default: CMA's 4 + 3 ln n)")
@@ -61,6 +64,16 @@ def register(subparsers) -> None:
                    help="search NAME only within [LO, HI], inside the topology's bounds (repeatable; e.g. "
                         "st.iliopsoas.KL=0:1 to cap a residual pathway's gain); recorded in the parameter file")
     p.add_argument("--weights", help="JSON object overriding objective weights, e.g. '{\"grf\": 20}'")
+    p.add_argument("--family", metavar="V1,V2,...",
+                   help="optimize a speed family: one parameter set per knot speed (m/s, ascending), linear in "
+                        "the target speed between knots; --out is then a family file (docs/OPTIMIZE.md)")
+    p.add_argument("--free-knots", metavar="V,...", help="with --family: the knots CMA-ES moves (default all; "
+                                                          "the others keep their --init values)")
+    p.add_argument("--family-speeds", metavar="V,...",
+                   help="with --family: target speeds of the episodes, --initial-states at each (default the knots)")
+    p.add_argument("--family-schedule", action="append", default=[], metavar="PROFILE",
+                   help="with --family: one more episode per candidate whose target follows PROFILE "
+                        "(e.g. 0.8@0,1.2@4~1,0.8@7~1, repeatable; the parameters follow the target)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint beside --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out parameter file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (for logs)")
@@ -86,6 +99,54 @@ def _parse_limits(items: list[str]) -> dict[str, tuple[float, float]]:
             raise UserError(f"--limit {name} is given twice")
         limits[name] = (lo, hi)
     return limits
+
+
+def _speeds(flag: str, text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise UserError(f"{flag} {text!r}: expected speeds in m/s separated by commas",
+                        hint=f"e.g. {flag} 0.6,0.8,1.0") from None
+    for v in values:
+        options.check(flag, v, options.speed)
+    return values
+
+
+def _family_settings(args):
+    """The --family options as FamilySettings (None without --family); UserError (exit 2) on a bad one."""
+    from reflexdsl.envs.speed import SpeedSchedule
+    from reflexdsl.optimize.objective import FamilySettings
+
+    family_only = (("--free-knots", args.free_knots), ("--family-speeds", args.family_speeds),
+                   ("--family-schedule", args.family_schedule))
+    if args.family is None:
+        for flag, value in family_only:
+            if value:
+                raise UserError(f"{flag} needs --family", hint="e.g. --family 0.8,1.0,1.2")
+        if args.speed is None:
+            raise UserError("--speed is required (or --family for a speed family)")
+        return None
+    if args.speed is not None:
+        raise UserError("--speed and --family exclude each other: a family's episodes run at --family-speeds")
+    if args.perturbed_states or args.slot_offset or args.slot_ou_std:
+        raise UserError("the residual perturbations are not supported with --family")
+    knots = _speeds("--family", args.family)
+    if list(knots) != sorted(set(knots)):
+        raise UserError(f"--family {args.family}: the knot speeds must be distinct and ascending")
+    free = _speeds("--free-knots", args.free_knots) if args.free_knots else knots
+    stray = [v for v in free if v not in knots]
+    if stray:
+        raise UserError(f"--free-knots {args.free_knots}: {stray[0]:g} m/s is not a knot of --family {args.family}")
+    speeds = _speeds("--family-speeds", args.family_speeds) if args.family_speeds else knots
+    schedules = []
+    for text in args.family_schedule:
+        try:
+            schedule = SpeedSchedule.parse(text)
+            schedule.check_within(args.episode, knots[0], knots[-1], "the family's knots")
+        except ValueError as exc:
+            raise UserError(f"--family-schedule {text}: {exc}") from None
+        schedules.append(schedule.text())
+    return FamilySettings(knots=knots, free=free, speeds=speeds, schedules=tuple(schedules))
 
 
 def run(args) -> int:
@@ -134,6 +195,7 @@ def run(args) -> int:
     if args.backend == "ray":  # an address where nothing answers would make ray.init retry for minutes
         options.ray_address(args.ray_address, "--ray-address")
     limits = _parse_limits(args.limit)
+    family = _family_settings(args)
     weights = ObjectiveWeights()
     if args.weights:
         try:
@@ -146,7 +208,8 @@ def run(args) -> int:
             weights = ObjectiveWeights(**{**weights.as_dict(), **{k: float(v) for k, v in values.items()}})
         except (ValueError, AssertionError, TypeError, RecursionError) as exc:
             raise UserError(f"--weights: {exc}", hint=f"known weights: {', '.join(weights.as_dict())}") from None
-    config = OptimizeConfig(topology=args.topology, out=args.out, speed=args.speed, generations=args.generations,
+    config = OptimizeConfig(topology=args.topology, out=args.out,
+                            speed=args.speed if family is None else family.knots[len(family.knots) // 2], generations=args.generations,
                             popsize=args.popsize, workers=args.workers, backend=args.backend,
                             ray_address=args.ray_address, sigma=args.sigma, seed=args.seed,
                             duration_s=args.episode, n_initial_states=args.initial_states, init_params=args.init,
@@ -159,6 +222,7 @@ def run(args) -> int:
     config.settings.perturbation_design = "every-slot" if args.every_slot else "random"
     config.settings.resample_perturbations = not args.fixed_perturbations
     config.settings.perturbed_duration_s = args.perturbed_episode
+    config.settings.family = family
     from reflexdsl.fileio import remove_stale_temporaries
 
     # temporary files of this run's own outputs that a kill -9 during a write left behind

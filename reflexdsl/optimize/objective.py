@@ -62,6 +62,23 @@ class ObjectiveWeights:
 
 
 @dataclass
+class FamilySettings:
+    """A speed family optimized jointly (docs/OPTIMIZE.md, "Speed families"): one parameter set per knot speed,
+    linear in the target speed between knots. Every candidate walks `n_initial_states` episodes at each of
+    `speeds` (the family at that speed) and one from the nominal start under each of `schedules` (profiles in
+    envs/speed.py's one-line form), its parameters following the target as it changes. Only the `free` knots
+    move; the others keep their start values."""
+
+    knots: tuple[float, ...]
+    free: tuple[float, ...]
+    speeds: tuple[float, ...]
+    schedules: tuple[str, ...] = ()
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
 class EpisodeSettings:
     target_speed: float = 1.2
     duration_s: float = 10.0
@@ -83,10 +100,13 @@ class EpisodeSettings:
     perturbation_design: str = "random"  # "random" | "every-slot"
     resample_perturbations: bool = True
     perturbed_duration_s: float | None = None  # None: duration_s
+    family: FamilySettings | None = None  # a speed family instead of one parameter set
 
     def as_dict(self) -> dict:
         out = asdict(self)
         out.pop("weights")
+        if self.family is None:
+            out.pop("family")
         return out
 
 
@@ -101,6 +121,7 @@ class SearchSpace:
     upper: np.ndarray
     n_kernel: int
     body: str | None = None  # the body the kernel drives (None: the default body)
+    knots: tuple[float, ...] = ()  # a family's knot speeds (empty: one parameter set)
 
     @property
     def offset_coordinates(self) -> tuple[str, ...]:
@@ -123,6 +144,27 @@ class SearchSpace:
         upper = np.concatenate([kernel.param_upper, np.full(n, 0.5), [0.06]])
         return cls(names, x0.astype(float), std.astype(float), lower.astype(float), upper.astype(float),
                    len(kernel.param_names), body)
+
+    @classmethod
+    def for_family(cls, base: SearchSpace, knots: tuple[float, ...], starts: list[np.ndarray],
+                   free: tuple[float, ...]) -> SearchSpace:
+        """One copy of `base` per knot speed (names `V/NAME`), starting at `starts[k]`; the knots not in `free`
+        get std 0 (held)."""
+        size = len(base.names)
+        names = [f"{v:g}/{n}" for v in knots for n in base.names]
+        std = np.concatenate([base.std if v in free else np.zeros(size) for v in knots])
+        space = cls(names, np.concatenate(starts).astype(float), std, np.tile(base.lower, len(knots)),
+                    np.tile(base.upper, len(knots)), base.n_kernel, base.body)
+        space.knots = tuple(knots)
+        return space
+
+    def split_family(self, x: np.ndarray) -> list[tuple[np.ndarray, dict[str, float], float]]:
+        """A family vector as (params, offsets, pelvis height) per knot."""
+        x = np.clip(np.asarray(x, dtype=float), self.lower, self.upper)
+        size = len(self.names) // len(self.knots)
+        single = SearchSpace(self.names[:size], self.x0[:size], self.std[:size], self.lower[:size],
+                             self.upper[:size], self.n_kernel, self.body)
+        return [single.split(x[k * size:(k + 1) * size]) for k in range(len(self.knots))]
 
     def split(self, x: np.ndarray) -> tuple[np.ndarray, dict[str, float], float]:
         x = np.clip(np.asarray(x, dtype=float), self.lower, self.upper)
@@ -219,11 +261,66 @@ class EpisodeJob:
     init: object  # reflexdsl.envs.walker.InitialState
     duration_s: float
     perturbation: SlotPerturbation | None = None
+    target_speed: float | None = None  # None: the settings' target speed
+    schedule: object = None  # an envs.speed.SpeedSchedule the target follows (None: constant)
+    follow: object = None  # time (s) -> the parameter vector at the target then, or None if unchanged
+
+
+class _Family:
+    """A candidate's knots as a ParamFamily-like object (what envs.speed.SpeedFollower needs)."""
+
+    def __init__(self, knots: tuple[float, ...], parts):
+        self.knots, self.parts, self.varies = knots, parts, len(knots) > 1
+
+    def _bracket(self, speed: float):
+        knots = self.knots
+        if speed <= knots[0]:
+            return 0, 0, 0.0
+        if speed >= knots[-1]:
+            return len(knots) - 1, len(knots) - 1, 0.0
+        hi = next(k for k, v in enumerate(knots) if v > speed)
+        return hi - 1, hi, (speed - knots[hi - 1]) / (knots[hi] - knots[hi - 1])
+
+    def vector(self, speed: float) -> np.ndarray:
+        lo, hi, w = self._bracket(speed)
+        a, b = self.parts[lo][0], self.parts[hi][0]
+        return a.copy() if lo == hi or w == 0.0 else a + w * (b - a)
+
+    def start(self, speed: float) -> tuple[dict[str, float], float]:
+        lo, hi, w = self._bracket(speed)
+        (_, oa, ha), (_, ob, hb) = self.parts[lo], self.parts[hi]
+        return {c: oa[c] + w * (ob[c] - oa[c]) for c in oa}, ha + w * (hb - ha)
+
+
+def family_jobs(space: SearchSpace, settings: EpisodeSettings, x: np.ndarray) -> list[EpisodeJob]:
+    """A family candidate's episodes: `n_initial_states` at each of the family's speeds, then one per schedule."""
+    from reflexdsl.envs.speed import SpeedFollower, SpeedSchedule
+
+    fam = settings.family
+    family = _Family(tuple(space.knots), space.split_family(x))
+    jobs = []
+    for speed in fam.speeds:
+        offsets, height = family.start(speed)
+        for init in initial_states(settings, offsets, height, space.body):
+            jobs.append(EpisodeJob(family.vector(speed), init, settings.duration_s, target_speed=float(speed)))
+    for text in fam.schedules:
+        schedule = SpeedSchedule.parse(text)
+        offsets, height = family.start(schedule.initial)
+        follower = SpeedFollower(schedule, family)
+        follower.reset()
+        jobs.append(EpisodeJob(family.vector(schedule.initial), initial_states(settings, offsets, height,
+                                                                              space.body)[0],
+                               settings.duration_s, target_speed=schedule.initial, schedule=schedule,
+                               follow=follower.params_at))
+    return jobs
 
 
 def candidate_jobs(space: SearchSpace, settings: EpisodeSettings, x: np.ndarray, generation: int,
                    n_slots: int) -> tuple[list[EpisodeJob], int]:
     """A candidate's episodes: the plain starts, then the perturbed ones; and how many are plain."""
+    if settings.family is not None:
+        jobs = family_jobs(space, settings, x)
+        return jobs, len(jobs)
     params, offsets, height = space.split(x)
     jobs = [EpisodeJob(params, init, settings.duration_s)
             for init in initial_states(settings, offsets, height, space.body)]
@@ -256,7 +353,13 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
         else:
             kernel.set_params(job.params)
     walkers.active[n_jobs:] = False  # envs this batch leaves unused are not stepped
-    walkers.reset(envs, [job.init for job in jobs], settings.target_speed)
+    own_speeds = any(job.target_speed is not None for job in jobs)
+    speeds = [settings.target_speed if job.target_speed is None else job.target_speed for job in jobs]
+    walkers.reset(envs, [job.init for job in jobs], speeds if own_speeds else settings.target_speed)
+    following = [e for e, job in enumerate(jobs) if job.follow is not None]
+    scheduled = [job.schedule is not None for job in jobs]
+    window_targets: list[list[float]] = [[] for _ in range(n_jobs)]
+    target_sum = np.zeros(n_jobs)
     n_steps = np.array([int(round(job.duration_s / dt)) for job in jobs])
     max_steps = int(n_steps.max())
     actions = [job.perturbation.actions(n, n_slots, dt, settings.slot_ou_tau_s) if job.perturbation else None
@@ -295,6 +398,13 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
         if record:
             for key, value in walkers.sensors.items():
                 sensors[key][step] = value[:n_jobs].reshape(n_jobs, -1)
+        for e in following:  # a scheduled episode's parameters follow its target (the family at v*(t))
+            if stepping[e]:
+                new = jobs[e].follow(step * dt)
+                if new is not None:
+                    kernel.set_params(new, envs=[e])
+                    walkers.set_gait(e, walkers._kernel_gait(e))
+                target_sum[e] += jobs[e].schedule.at(step * dt)
         now = walkers.step(None if residual_steps is None else residual_steps[step])[:n_jobs]
         if record:
             phases[step] = walkers.phase[:n_jobs]
@@ -315,17 +425,21 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
         if step + 1 == settle_steps:
             x_settle[ok] = sensordata[ok, com_x]
             x_window[ok] = x_settle[ok]
+            target_sum[:] = 0.0
         elif step + 1 > settle_steps and (step + 1 - settle_steps) % window_steps == 0:
             for e in (ok & ~np.isnan(x_window)).nonzero()[0].tolist():
                 x_now = float(sensordata[e, com_x])
                 window_speeds[e].append((x_now - x_window[e]) / 1.0)
                 x_window[e] = x_now
+                if scheduled[e]:
+                    window_targets[e].append(target_sum[e] / window_steps)
+            target_sum[:] = 0.0
         done = ok & (steps >= n_steps)
         if done.any():
             walkers.active[:n_jobs][done] = False  # the episode's time is up: stop stepping it
-    target = settings.target_speed
     out = []
     for e, job in enumerate(jobs):
+        target = settings.target_speed if job.target_speed is None else job.target_speed
         duration_s = job.duration_s
         t_end = int(steps[e]) * dt
         error = walkers.error[e]
@@ -339,9 +453,14 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
         n = max(int(steps[e]), 1)
         speeds = window_speeds[e]
         speed_var = math.sqrt(np.mean([(v - target) ** 2 for v in speeds])) if speeds else target
+        speed_error = abs(mean_speed - target)
+        if scheduled[e]:  # against the window's mean target: the error of every 1-s window, then their mean
+            errors = [v - t for v, t in zip(speeds, window_targets[e], strict=True)]
+            speed_error = float(np.mean(np.abs(errors))) if errors else target
+            speed_var = math.sqrt(np.mean(np.square(errors))) if errors else target
         terms = {
             "fall": w.fall * (1.0 - t_end / duration_s) if not survived else 0.0,
-            "speed": w.speed * abs(mean_speed - target),
+            "speed": w.speed * speed_error,
             "speed_variation": w.speed_variation * speed_var,
             "effort": w.effort * (float(effort[e]) / n) / max(mean_speed, 0.3),
             "grf": w.grf * float(grf[e]) / n,
@@ -417,6 +536,9 @@ class Evaluator:
         self.walkers = BatchWalker(self.kernel)
         self.settings = settings
         self.space = SearchSpace.from_kernel(reflexdsl.compile(topo, dt=0.005, n_envs=1))
+        if settings.family is not None:
+            fam = settings.family
+            self.space = SearchSpace.for_family(self.space, fam.knots, [self.space.x0] * len(fam.knots), fam.free)
         if self.space.names != space_names:
             raise ValueError("worker search space differs from the driver's")
 

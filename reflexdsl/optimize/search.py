@@ -64,6 +64,9 @@ def _load_start(config: OptimizeConfig):
     kernel = reflexdsl.compile(topo, dt=0.005, n_envs=1)
     offsets: dict[str, float] = {}
     height = 0.0
+    family = config.settings.family
+    if family is not None:
+        return (text, topo, kernel, _family_space(config, topo, kernel))
     if config.init_params:
         param_file = reflexdsl.read_params(config.init_params, topo)
         param_file.apply(kernel)
@@ -72,6 +75,27 @@ def _load_start(config: OptimizeConfig):
     space = SearchSpace.from_kernel(kernel, offsets, height)
     config.limits = _apply_limits(config.limits, kernel, space)
     return text, topo, kernel, space
+
+
+def _family_space(config: OptimizeConfig, topo, kernel) -> SearchSpace:
+    """The family's search space: one parameter set per knot, each starting at the --init family (or per-speed
+    file, a family of one speed) at that knot's speed, or at the topology's literals."""
+    from reflexdsl.lang.tools.paramfile import read_family
+
+    fam = config.settings.family
+    if config.limits:
+        raise UserError("--limit is not supported with --family", hint="narrow the bounds in the topology")
+    base = SearchSpace.from_kernel(kernel)
+    starts = []
+    start = read_family(config.init_params, topo) if config.init_params else None
+    for speed in fam.knots:
+        if start is None:
+            starts.append(base.x0.copy())
+            continue
+        kernel.params = start.vector(speed)
+        at = start.start(speed)
+        starts.append(SearchSpace.from_kernel(kernel, at["init_offsets"], at["pelvis_height_offset"]).x0)
+    return SearchSpace.for_family(base, fam.knots, starts, fam.free)
 
 
 def _apply_limits(limits: dict[str, tuple[float, float]], kernel,
@@ -115,8 +139,9 @@ def optimize(config: OptimizeConfig, progress=True) -> dict:
     settings.n_initial_states = config.n_initial_states
     text, topo, kernel, space = _load_start(config)
     free = space.std > 0
-    z_lower = np.where(free, (space.lower - space.x0) / np.where(free, space.std, 1.0), 0.0)
-    z_upper = np.where(free, (space.upper - space.x0) / np.where(free, space.std, 1.0), 0.0)
+    # a held parameter (std 0) sits at z = 0 (CMA's fixed_variables); cma wants lower < upper even there
+    z_lower = np.where(free, (space.lower - space.x0) / np.where(free, space.std, 1.0), -1.0)
+    z_upper = np.where(free, (space.upper - space.x0) / np.where(free, space.std, 1.0), 1.0)
 
     legacy = ckpt.legacy_path(config.checkpoint_path)
     if legacy.exists():
@@ -203,8 +228,9 @@ def _validate(config: OptimizeConfig, text: str, space: SearchSpace, state: dict
     """Re-test the best-so-far and the CMA mean on `validate_s`-long episodes; keep the better one."""
     settings = dataclasses.replace(config.settings, duration_s=config.validate_s)
     evaluator = Evaluator(text, str(config.topology), settings, space.names)
+    mean = es.mean if len(es.mean) == len(space.x0) else es.gp.pheno(es.mean)  # held parameters put back
     candidates = {"best_sample": state["best_x"],
-                  "cma_mean": np.clip(space.x0 + space.std * es.mean, space.lower, space.upper)}
+                  "cma_mean": np.clip(space.x0 + space.std * np.asarray(mean), space.lower, space.upper)}
     scored = dict(zip(candidates, evaluator.evaluate_many(list(candidates.values())), strict=True))
     choice = min(scored, key=lambda n: scored[n]["cost"])
     state["best_x"] = candidates[choice]
@@ -261,8 +287,11 @@ def _write_log(path: Path, history: list[dict]) -> None:
 def _write_result(config, topo, kernel, space: SearchSpace, state: dict, validated) -> None:
     import reflexdsl
 
-    params, offsets, height = space.split(state["best_x"])
     best = state["best"] or {}
+    if space.knots:
+        _write_family_result(config, topo, space, state, validated, best)
+        return
+    params, offsets, height = space.split(state["best_x"])
     extra = {
         "speed": config.speed,
         "init_offsets": {c: offsets[c] for c in space.offset_coordinates},
@@ -280,3 +309,25 @@ def _write_result(config, topo, kernel, space: SearchSpace, state: dict, validat
         },
     }
     reflexdsl.write_params(config.out, topo, values=dict(zip(kernel.param_names, params, strict=True)), extra=extra)
+
+
+def _optimization_record(config, state: dict, validated, best: dict) -> dict:
+    return {
+        "method": "CMA-ES (cma library)", "generations": state["generation"],
+        "popsize": int(state["es"].popsize), "sigma0": config.sigma, "seed": config.seed,
+        "episode_s": config.duration_s, "initial_states": config.n_initial_states,
+        "episode_settings": config.settings.as_dict(),
+        "wall_time_s": round(state["wall_s"], 1), "best_cost": best.get("cost"),
+        "cost_terms": best.get("terms"), "objective_weights": config.settings.weights.as_dict(),
+        "start": config.init_params or "topology literals", "backend": config.backend,
+        "workers": config.workers, "validated": validated,
+    }
+
+
+def _write_family_result(config, topo, space: SearchSpace, state: dict, validated, best: dict) -> None:
+    from reflexdsl.lang.tools.paramfile import Knot, write_family
+
+    knots = [Knot(speed, params, offsets, height)
+             for speed, (params, offsets, height) in zip(space.knots, space.split_family(state["best_x"]),
+                                                         strict=True)]
+    write_family(config.out, topo, knots, {"optimization": _optimization_record(config, state, validated, best)})

@@ -96,6 +96,7 @@ def write_params(path: str | os.PathLike, kernel_or_topo, values=None, extra: di
 
 
 MAX_INIT_OFFSET = math.pi  # rad, an initial-pose offset
+MAX_PARAMS_BYTES = 16 << 20  # a parameter file is a few kilobytes; a larger one is refused before it is read
 MAX_PELVIS_HEIGHT_OFFSET = 0.5  # m
 
 
@@ -130,6 +131,9 @@ def _read_doc(path: str | os.PathLike) -> tuple[dict, dict, dict]:
     try:
         if Path(path).exists() and not Path(path).is_file():  # a FIFO would block the read forever
             raise fail("E701", "not a regular file", "give the path of a .params.json file")
+        if Path(path).stat().st_size > MAX_PARAMS_BYTES:  # (a sparse file of gigabytes would fill memory)
+            raise fail("E701", f"the file is over {MAX_PARAMS_BYTES >> 20} MiB",
+                       "a parameter file is a few kilobytes of JSON")
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise fail("E701", "no such parameter file", "check the path") from None
@@ -226,3 +230,190 @@ def carry_params(path: str | os.PathLike, topo: Topology) -> Carried:
     return Carried(values=values, extra=kept, source_topology=str(doc.get("topology")), carried=carried,
                    from_literals=tuple(n for n in table.names if n not in params),
                    dropped=tuple(n for n in params if n not in spec_of))
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Speed families: one controller for a range of target speeds (docs/OPTIMIZE.md, "Speed families").
+#
+#     {"format": "reflexdsl.params-family/1", "topology": NAME, "topology_hash": HEX, "interpolation": "linear",
+#      "knots": [{"speed": 0.8, "params": {...}, "extra": {"init_offsets": {...}, "pelvis_height_offset": ...}},
+#                ...],                                  # ascending speeds, every knot a full parameter set
+#      "extra": {...free-form...}}
+#
+# Between two knots every value (parameters, initial-state offsets, pelvis height) is interpolated linearly in
+# the target speed; outside the knots the nearest knot holds (no extrapolation). A per-speed file is a family of
+# one knot: its values at every speed.
+
+FAMILY_FORMAT = "reflexdsl.params-family/1"
+MAX_KNOTS = 64
+
+
+@dataclass
+class Knot:
+    speed: float | None  # None: a per-speed file that names no speed
+    values: np.ndarray  # in the topology's parameter order
+    init_offsets: dict[str, float]
+    pelvis_height_offset: float
+
+
+@dataclass
+class ParamFamily:
+    """Parameters as a function of the target speed: knots, linear in between, held outside."""
+
+    path: str
+    topology: str
+    topology_hash: str
+    names: tuple[str, ...]
+    knots: list[Knot]
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def varies(self) -> bool:
+        """Whether the parameters depend on the speed (more than one knot)."""
+        return len(self.knots) > 1
+
+    @property
+    def speeds(self) -> tuple[float, ...]:
+        return tuple(k.speed for k in self.knots if k.speed is not None)
+
+    @property
+    def speed_range(self) -> tuple[float, float] | None:
+        """(lowest, highest) knot speed of a family of several knots; None for one of one speed."""
+        return (self.knots[0].speed, self.knots[-1].speed) if self.varies else None
+
+    def _bracket(self, speed: float) -> tuple[int, int, float]:
+        knots = self.knots
+        if not self.varies or speed <= knots[0].speed:
+            return 0, 0, 0.0
+        if speed >= knots[-1].speed:
+            return len(knots) - 1, len(knots) - 1, 0.0
+        hi = next(k for k, knot in enumerate(knots) if knot.speed > speed)
+        lo = hi - 1
+        w = (speed - knots[lo].speed) / (knots[hi].speed - knots[lo].speed)
+        return lo, hi, w
+
+    def vector(self, speed: float) -> np.ndarray:
+        """The parameter vector at `speed` (a knot's own values, the same array values, at a knot)."""
+        lo, hi, w = self._bracket(speed)
+        if lo == hi or w == 0.0:
+            return self.knots[lo].values.copy()
+        a, b = self.knots[lo].values, self.knots[hi].values
+        return a + w * (b - a)
+
+    def start(self, speed: float) -> dict[str, Any]:
+        """The walker's entries of `extra` at `speed`: init_offsets and pelvis_height_offset (interpolated)."""
+        lo, hi, w = self._bracket(speed)
+        a, b = self.knots[lo], self.knots[hi]
+        if lo == hi or w == 0.0:
+            return {"init_offsets": dict(a.init_offsets), "pelvis_height_offset": a.pelvis_height_offset}
+        names = sorted(set(a.init_offsets) | set(b.init_offsets))
+        offsets = {n: a.init_offsets.get(n, 0.0) + w * (b.init_offsets.get(n, 0.0) - a.init_offsets.get(n, 0.0))
+                   for n in names}
+        return {"init_offsets": offsets,
+                "pelvis_height_offset": a.pelvis_height_offset + w * (b.pelvis_height_offset - a.pelvis_height_offset)}
+
+    def extra_at(self, speed: float) -> dict[str, Any]:
+        """The family's `extra` with the walker's entries at `speed` (for a one-knot family: the file's extra)."""
+        if not self.varies:
+            return dict(self.extra)
+        out = dict(self.extra)
+        out.update(self.start(speed))
+        out["speed"] = float(speed)
+        return out
+
+    def param_file(self, speed: float) -> ParamFile:
+        """The family at `speed` as a per-speed ParamFile."""
+        vector = self.vector(speed)
+        return ParamFile(path=self.path, topology=self.topology, topology_hash=self.topology_hash,
+                         values={n: float(v) for n, v in zip(self.names, vector, strict=True)},
+                         extra=self.extra_at(speed), names=self.names)
+
+    def apply(self, kernel, speed: float) -> None:
+        if tuple(kernel.param_names) != self.names:
+            raise ReflexError([make("E703", self.path, None, "the kernel was compiled from another topology than "
+                                    "this parameter file", "compile the topology the file was written for")])
+        kernel.params = self.vector(speed)
+
+
+def is_family_file(path: str | os.PathLike) -> bool:
+    """Whether `path` is a speed-family file (False for anything else, readable or not)."""
+    try:
+        if not Path(path).is_file() or Path(path).stat().st_size > 64 * 2**20:
+            return False
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return False
+    return isinstance(doc, dict) and doc.get("format") == FAMILY_FORMAT
+
+
+def read_family(path: str | os.PathLike, topo: Topology) -> ParamFamily:
+    """A speed family (FAMILY_FORMAT) or a per-speed file (a family of one knot), validated against `topo`
+    (E701–E705; a malformed knot is E702)."""
+    where = str(path)
+    fail = functools.partial(_fail, where)
+    if not is_family_file(path):
+        single = read_params(path, topo)
+        speed = single.extra.get("speed")
+        knot = Knot(float(speed) if _finite(speed) else None, single.vector(),
+                    dict(single.extra.get("init_offsets", {})), float(single.extra.get("pelvis_height_offset", 0.0)))
+        return ParamFamily(where, single.topology, single.topology_hash, single.names, [knot], dict(single.extra))
+    doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    want_hash = structure_hash(resolve(topo))
+    if doc.get("topology") != topo.name:
+        raise fail("E703", f"the family is for topology {doc.get('topology')!r}, not {topo.name!r}",
+                   "pass the topology the family was optimized for")
+    if doc.get("topology_hash") != want_hash:
+        raise fail("E703", f"the family was written for another structure of {topo.name!r} (topology_hash "
+                   f"{str(doc.get('topology_hash'))[:12]}…, this file's topology has {want_hash[:12]}…)",
+                   "re-optimize, or restore the topology the parameters belong to")
+    if doc.get("interpolation", "linear") != "linear":
+        raise fail("E702", f"unknown interpolation {doc.get('interpolation')!r}", "the families are \"linear\"")
+    extra = doc.get("extra", {})
+    if not isinstance(extra, dict):
+        raise fail("E702", "`extra` must be an object")
+    raw = doc.get("knots")
+    if not isinstance(raw, list) or not 1 <= len(raw) <= MAX_KNOTS:
+        raise fail("E702", f"`knots` must be a list of 1 to {MAX_KNOTS} knots")
+    table = _table(topo)
+    knots = []
+    for k, item in enumerate(raw):
+        if not isinstance(item, dict) or not isinstance(item.get("params"), dict):
+            raise fail("E702", f"knot {k + 1} must be an object with `speed` and `params`")
+        speed = item.get("speed")
+        if not _finite(speed) or not 0 < speed <= 3.0:
+            raise fail("E702", f"knot {k + 1}: `speed` = {speed!r} is not a speed in (0, 3] m/s")
+        if knots and speed <= knots[-1].speed:
+            raise fail("E702", f"knot {k + 1}: speed {speed:g} m/s does not follow {knots[-1].speed:g} m/s",
+                       "knots go in ascending speed, one per speed")
+        params = item["params"]
+        unknown = [n for n in params if n not in table.index]
+        missing = [n for n in table.names if n not in params]
+        if unknown or missing:
+            detail = f"unknown names: {', '.join(unknown[:5])}" if unknown else \
+                f"missing names: {', '.join(missing[:5])}"
+            raise fail("E704", f"knot {k + 1} ({speed:g} m/s): {detail}",
+                       "parameter files use canonical names (`reflexdsl params TOPOLOGY`)")
+        knot_extra = item.get("extra", {})
+        problem = _extra_problem(knot_extra) if isinstance(knot_extra, dict) else "`extra` must be an object"
+        if problem:
+            raise fail("E702", f"knot {k + 1} ({speed:g} m/s): {problem}")
+        values = np.array([_checked_value(where, spec, params[spec.name]) for spec in table.specs])
+        knots.append(Knot(float(speed), values, {n: float(v) for n, v in knot_extra.get("init_offsets", {}).items()},
+                          float(knot_extra.get("pelvis_height_offset", 0.0))))
+    return ParamFamily(where, str(doc["topology"]), want_hash, table.names, knots, extra)
+
+
+def write_family(path: str | os.PathLike, topo: Topology, knots: list[Knot], extra: dict | None = None) -> Path:
+    """Write a speed family atomically (knots in ascending speed)."""
+    table = _table(topo)
+    speeds = [k.speed for k in knots]
+    if not knots or any(s is None for s in speeds) or sorted(set(speeds)) != speeds:
+        raise ValueError("a family needs knots of distinct speeds in ascending order")
+    doc = {"format": FAMILY_FORMAT, "topology": topo.name or "", "topology_hash": structure_hash(resolve(topo)),
+           "interpolation": "linear",
+           "knots": [{"speed": float(k.speed),
+                      "params": {n: float(v) for n, v in zip(table.names, k.values, strict=True)},
+                      "extra": {"init_offsets": {c: float(v) for c, v in k.init_offsets.items()},
+                                "pelvis_height_offset": float(k.pelvis_height_offset)}} for k in knots],
+           "extra": dict(extra or {})}
+    return write_json_atomic(path, doc)

@@ -1,0 +1,224 @@
+"""Target speed as a schedule of steps and ramps, and the controller that follows it (a speed family).
+
+A schedule is written as one line, `SPEED[@TIME[~RAMP]],...` (docs/ENV.md, "Speed schedules"):
+
+    1.2                        a constant 1.2 m/s (the plain `--speed 1.2`)
+    0.8@0,1.2@10,0.8@20        steps: 0.8 m/s from 0 s, 1.2 m/s from 10 s, 0.8 m/s from 20 s
+    0.8@0,1.2@10~2,0.8@20~2    ramps: from 10 s the target moves linearly to 1.2 m/s, reaching it at 12 s, ...
+
+The first entry holds from 0 s (its `@0` may be left out); each later entry starts at its time a ramp of RAMP
+seconds (0 or none: a step) from the target in force to its speed. Entries come in time order and a change
+starts after the previous ramp has ended. `SpeedSchedule.at(t)` of a constant schedule is the speed itself
+(the same float), so an env given a constant schedule computes exactly what the plain target speed gives.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+from reflexdsl.limits import MAX_SPEED_M_S
+
+_TOLERANCE_S = 1e-9  # a change at 10 s applies from the control step at 10 s, not one step late
+_ENTRY = re.compile(r"^\s*([^@~\s]+)\s*(?:@\s*([^@~\s]+)\s*(?:~\s*([^@~\s]+)\s*)?)?$")
+
+
+@dataclass(frozen=True)
+class SpeedChange:
+    """From `start_s` the target moves linearly to `speed` over `ramp_s` seconds (0: at once)."""
+
+    start_s: float
+    speed: float
+    ramp_s: float = 0.0
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.ramp_s
+
+
+@dataclass(frozen=True)
+class SpeedSchedule:
+    """The target speed over an episode: the first change is the starting speed (at 0 s, no ramp)."""
+
+    changes: tuple[SpeedChange, ...]
+
+    def __post_init__(self) -> None:
+        problem = schedule_problem(self.changes)
+        if problem:
+            raise ValueError(problem)
+
+    @classmethod
+    def constant(cls, speed: float) -> SpeedSchedule:
+        return cls((SpeedChange(0.0, speed),))
+
+    @classmethod
+    def parse(cls, text: str) -> SpeedSchedule:
+        """A schedule from its one-line form; ValueError saying which entry is wrong."""
+        if not isinstance(text, str) or not text.strip():
+            raise ValueError("a speed profile is SPEED[@TIME[~RAMP]],..., e.g. 0.8@0,1.2@10~2,0.8@20~2")
+        changes = []
+        for k, entry in enumerate(text.split(",")):
+            match = _ENTRY.match(entry)
+            if match is None:
+                raise ValueError(f"speed profile entry {k + 1} {entry.strip()!r} is not SPEED[@TIME[~RAMP]] "
+                                 "(e.g. 1.2@10~2: from 10 s, ramp to 1.2 m/s over 2 s)")
+            speed, start, ramp = (_number(match.group(i), k, what) for i, what in
+                                  ((1, "speed"), (2, "time"), (3, "ramp")))
+            if start is None and k > 0:
+                raise ValueError(f"speed profile entry {k + 1} {entry.strip()!r} needs its time: SPEED@TIME")
+            changes.append(SpeedChange(0.0 if start is None else start, speed, 0.0 if ramp is None else ramp))
+        return cls(tuple(changes))
+
+    @classmethod
+    def of(cls, value) -> SpeedSchedule:
+        """A schedule from a schedule, a number (constant) or a profile string."""
+        if isinstance(value, SpeedSchedule):
+            return value
+        if isinstance(value, str):
+            return cls.parse(value)
+        return cls.constant(value)
+
+    @property
+    def is_constant(self) -> bool:
+        return all(c.speed == self.changes[0].speed for c in self.changes)
+
+    @property
+    def initial(self) -> float:
+        return self.changes[0].speed
+
+    @property
+    def speeds(self) -> tuple[float, float]:
+        """(lowest, highest) target speed."""
+        values = [c.speed for c in self.changes]
+        return min(values), max(values)
+
+    @property
+    def end_s(self) -> float:
+        """When the last change has ended."""
+        return self.changes[-1].end_s
+
+    def at(self, t: float) -> float:
+        """The target speed at time `t` (s)."""
+        changes = self.changes
+        speed = changes[0].speed
+        for change in changes[1:]:
+            since = t - change.start_s + _TOLERANCE_S
+            if since < 0:
+                break
+            if change.ramp_s > 0 and since < change.ramp_s:
+                return speed + (change.speed - speed) * (since - _TOLERANCE_S) / change.ramp_s
+            speed = change.speed
+        return speed
+
+    def text(self) -> str:
+        """The one-line form (parse(text()) == self)."""
+        parts = []
+        for k, c in enumerate(self.changes):
+            part = f"{c.speed:g}" if k == 0 and len(self.changes) == 1 else f"{c.speed:g}@{c.start_s:g}"
+            parts.append(part + (f"~{c.ramp_s:g}" if c.ramp_s > 0 else ""))
+        return ",".join(parts)
+
+    def check_within(self, duration_s: float, lo: float | None = None, hi: float | None = None,
+                     what: str = "the controller's speed range") -> None:
+        """ValueError if a change starts at or beyond `duration_s`, or a speed lies outside [lo, hi]."""
+        for k, c in enumerate(self.changes[1:], start=2):
+            if c.end_s >= duration_s - _TOLERANCE_S:
+                raise ValueError(f"speed profile entry {k} {'ends its ramp' if c.ramp_s else 'starts'} at "
+                                 f"{c.end_s:g} s, not before the end of the {duration_s:g}-s walk")
+        low, high = self.speeds
+        if (lo is not None and low < lo - 1e-12) or (hi is not None and high > hi + 1e-12):
+            raise ValueError(f"the speed profile spans {low:g}–{high:g} m/s, outside {what} "
+                             f"[{lo:g}, {hi:g}] m/s")
+
+
+def _number(text: str | None, k: int, what: str) -> float | None:
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"speed profile entry {k + 1}: the {what} {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ValueError(f"speed profile entry {k + 1}: the {what} {text!r} is not a finite number")
+    return value
+
+
+def schedule_problem(changes) -> str | None:
+    """What is wrong with a sequence of changes (None: nothing)."""
+    if not isinstance(changes, tuple) or not changes or not all(isinstance(c, SpeedChange) for c in changes):
+        return "a speed schedule is a non-empty tuple of SpeedChange"
+    for k, c in enumerate(changes, start=1):
+        for value in (c.start_s, c.speed, c.ramp_s):
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                return f"speed profile entry {k}: {value!r} is not a finite number"
+        if not 0 < c.speed <= MAX_SPEED_M_S:
+            return f"speed profile entry {k}: the speed {c.speed:g} m/s is outside (0, {MAX_SPEED_M_S:g}]"
+        if c.ramp_s < 0:
+            return f"speed profile entry {k}: the ramp {c.ramp_s:g} s is negative"
+    first = changes[0]
+    if first.start_s != 0 or first.ramp_s != 0:
+        return "the first speed profile entry is the starting speed: at 0 s, without a ramp (e.g. 0.8@0)"
+    for k in range(1, len(changes)):
+        before, c = changes[k - 1], changes[k]
+        if c.start_s < before.end_s - _TOLERANCE_S or c.start_s <= before.start_s:
+            return (f"speed profile entry {k + 1} starts at {c.start_s:g} s, before entry {k} has "
+                    f"{'ended its ramp' if before.ramp_s else 'started'} ({before.end_s:g} s): entries go in time "
+                    "order, one change at a time")
+    return None
+
+
+class SpeedFollower:
+    """Puts a walker's controller on the parameters of its speed family at the current target speed.
+
+    `family` is a `reflexdsl.lang.tools.paramfile.ParamFamily` (None, or one of one speed: nothing to follow);
+    `params_at(t)` returns the kernel's parameter vector for the target at time t when it differs from the one
+    last returned, else None, so a constant target never touches the kernel after the reset.
+    """
+
+    def __init__(self, schedule: SpeedSchedule, family=None):
+        self.schedule = schedule
+        self.family = family
+        self.active = family is not None and family.varies and not schedule.is_constant
+        self._speed: float | None = None
+
+    def reset(self) -> None:
+        self._speed = self.schedule.initial
+
+    def params_at(self, t: float):
+        if not self.active:
+            return None
+        speed = self.schedule.at(t)
+        if speed == self._speed:
+            return None
+        self._speed = speed
+        return self.family.vector(speed)
+
+
+TRACKING_AFTER_S = 3.0  # the bar's "3 s after each change"
+TRACKING_WINDOW_S = 2.0  # the realized speed there: the COM's mean speed over this window, centred (≥ one stride)
+
+
+def tracking(schedule: SpeedSchedule, time, com_x, after_s: float = TRACKING_AFTER_S,
+             window_s: float = TRACKING_WINDOW_S) -> list[dict]:
+    """How a walk followed each change of `schedule`: for every change after the first, the target and the
+    realized speed `after_s` seconds after the change has ended (a ramp: its end), the realized speed being the
+    COM's mean forward speed over the `window_s` window centred there, from the recorded `time` and `com_x`
+    (one row per control step). A walk that ended before the window's end has realized None."""
+    import numpy as np
+
+    time, com_x = np.asarray(time, dtype=float), np.asarray(com_x, dtype=float)
+    out = []
+    for change in schedule.changes[1:]:
+        at = change.end_s + after_s
+        lo, hi = at - window_s / 2, at + window_s / 2
+        realized = None
+        step = float(time[1] - time[0]) if len(time) > 1 else 0.0
+        if len(time) > 1 and time[-1] >= hi - step - 1e-9:  # the last row is one step before the walk's end
+            i = int(np.searchsorted(time, lo - 1e-9))
+            j = min(int(np.searchsorted(time, hi - 1e-9)), len(time) - 1)
+            realized = float((com_x[j] - com_x[i]) / (time[j] - time[i]))
+        target = schedule.at(at)
+        out.append({"change_s": change.start_s, "ramp_s": change.ramp_s, "at_s": at, "target": target,
+                    "realized": realized, "error": None if realized is None else realized - target})
+    return out
