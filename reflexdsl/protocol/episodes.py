@@ -171,6 +171,8 @@ def plan_episodes(protocol: Protocol) -> Plan:
                 spec = {"format": EPISODE_FORMAT, "mode": r.mode, "topology": r.topology, "params": r.params,
                         "policy": r.policy, "speed": r.controller.speed, "duration_s": duration,
                         "weakness": condition.muscle_scales(), "pushes": pushes, **start}
+                if condition.speed_profile is not None:  # only then: the keys of every other episode stay
+                    spec["speed_profile"] = condition.speed_profile
                 identity = {k2: v for k2, v in spec.items() if k2 not in ("topology", "params", "policy")}
                 identity.update(files=r.hashes, model=models[r.index])
                 key = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:24]
@@ -194,7 +196,7 @@ def _env_for(spec: dict):
         if len(_ENVS) >= _MAX_ENVS:
             _ENVS.pop(next(iter(_ENVS))).close()
         try:
-            env = make(spec["mode"], topology=spec["topology"], params=spec["params"], target_speed=spec["speed"],
+            env = make(spec["mode"], topology=spec["topology"], params=spec["params"], target_speed=_target(spec),
                        duration_s=spec["duration_s"], pushes=[Push(**p) for p in spec["pushes"]],
                        weakness=spec["weakness"] or None, position_noise=spec["noise"][0],
                        velocity_noise=spec["noise"][1], swap_legs=spec["legs"] == "left",
@@ -302,10 +304,15 @@ def _settings(spec: dict) -> dict:
     """The walker env's settings of an episode (everything but its mode, topology, policy and seed)."""
     from reflexdsl.envs.walker import Push
 
-    return dict(params=spec["params"], target_speed=spec["speed"], duration_s=spec["duration_s"],
+    return dict(params=spec["params"], target_speed=_target(spec), duration_s=spec["duration_s"],
                 pushes=[Push(**p) for p in spec["pushes"]], weakness=spec["weakness"] or None,
                 position_noise=spec["noise"][0], velocity_noise=spec["noise"][1], swap_legs=spec["legs"] == "left",
                 random_swap=spec["legs"] == "random")
+
+
+def _target(spec: dict):
+    """An episode's target: its speed, or its condition's speed profile (a schedule starting at that speed)."""
+    return spec.get("speed_profile") or spec["speed"]
 
 
 def _vector_env_for(spec: dict, size: int):

@@ -32,7 +32,7 @@ from reflexdsl.limits import (
 )
 
 Method = Literal["residual", "e2e", "dep", "cmaes"]
-Experiment = Literal["nominal", "weakness", "push"]
+Experiment = Literal["nominal", "weakness", "push", "schedule"]
 # the paper's names for the four methods (its §4.1), in the order its tables list them
 METHOD_NAMES = {"e2e": "E2E-RL", "dep": "DEP-RL", "residual": "Residual-Reflex RL",
                 "cmaes": "CMA-ES-optimized reflex"}
@@ -127,6 +127,32 @@ class Condition(_Strict):
     methods: list[Method] | None = None  # only controllers of these methods
     noisy: int | None = Field(None, ge=0, le=MAX_STARTS)  # override [starts].noisy for this condition
     duration_s: Duration | None = None
+    # experiment "schedule": the target speed over the episode (envs/speed.py), e.g. "0.8@0,1.2@10~2,0.8@20~2";
+    # it applies to the controllers at its starting speed
+    speed_profile: str | None = Field(None, min_length=1, max_length=MAX_LABEL)
+
+    @field_validator("speed_profile")
+    @classmethod
+    def _speed_profile(cls, value: str | None) -> str | None:
+        if value is None:
+            return None
+        from reflexdsl.envs.speed import SpeedSchedule
+
+        return SpeedSchedule.parse(value).text()  # ValueError: the entry that is wrong
+
+    @model_validator(mode="after")
+    def _schedule_experiment(self):
+        if (self.experiment == "schedule") != (self.speed_profile is not None):
+            raise ValueError("a speed_profile goes with experiment = \"schedule\", and a schedule needs one")
+        return self
+
+    def schedule(self):
+        """The condition's SpeedSchedule (None: the controller's constant speed)."""
+        if self.speed_profile is None:
+            return None
+        from reflexdsl.envs.speed import SpeedSchedule
+
+        return SpeedSchedule.parse(self.speed_profile)
 
     @field_validator("weakness")
     @classmethod
@@ -221,6 +247,13 @@ class Protocol(_Strict):
         for ref in [self.report.filmstrip_condition, *(v.condition for v in self.report.videos)]:
             if ref is not None and ref not in names:
                 raise ValueError(f"report: no condition named {ref!r} (conditions: {', '.join(names)})")
+        for cond in self.conditions:
+            schedule = cond.schedule()
+            if schedule is not None:
+                try:
+                    schedule.check_within(cond.duration_s or self.duration_s)
+                except ValueError as exc:
+                    raise ValueError(f"condition {cond.name!r}: {exc}") from None
         total = 0
         for cond in self.conditions:  # counted, not built: the plan is made only when it fits
             noisy = self.starts.noisy if cond.noisy is None else cond.noisy
@@ -239,8 +272,10 @@ class Protocol(_Strict):
         return next(c for c in self.conditions if c.name == name)
 
     def applies(self, condition: Condition, controller: Controller) -> bool:
+        schedule = condition.schedule()  # a schedule starts at its controllers' speed
         return ((condition.speeds is None or any(abs(controller.speed - v) < 1e-9 for v in condition.speeds))
-                and (condition.methods is None or controller.method in condition.methods))
+                and (condition.methods is None or controller.method in condition.methods)
+                and (schedule is None or abs(controller.speed - schedule.initial) < 1e-9))
 
 
 # ------------------------------------------------------------------ reading, with file:line errors

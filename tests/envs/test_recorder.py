@@ -63,7 +63,7 @@ def test_columns_are_the_documented_ones(mode, make_env, rollout):
     traj = env.trajectory()
     slots = env.unwrapped.residual_names
     assert set(traj.names) | {"time"} == documented_columns(slots)
-    assert len(traj.names) == 89 + len(slots)  # the count the docs give
+    assert len(traj.names) == 90 + len(slots)  # the count the docs give
     assert traj.names == Recorder(BODY, slots).names  # and the documented order
     assert len(traj) == 10 and np.allclose(traj.time, np.arange(10) * 0.005, atol=1e-12, rtol=0)
     assert traj.meta["mode"] == mode and traj.meta["body_weight_N"] == pytest.approx(730.90, abs=0.01)

@@ -313,12 +313,11 @@ class ParamFamily:
                 "pelvis_height_offset": a.pelvis_height_offset + w * (b.pelvis_height_offset - a.pelvis_height_offset)}
 
     def extra_at(self, speed: float) -> dict[str, Any]:
-        """The family's `extra` with the walker's entries at `speed` (for a one-knot family: the file's extra)."""
-        if not self.varies:
-            return dict(self.extra)
+        """The family's `extra` with the walker's entries at `speed` (a per-speed file's: its own values)."""
         out = dict(self.extra)
         out.update(self.start(speed))
-        out["speed"] = float(speed)
+        if self.varies:
+            out["speed"] = float(speed)
         return out
 
     def param_file(self, speed: float) -> ParamFile:
