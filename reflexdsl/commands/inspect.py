@@ -123,10 +123,21 @@ def run(args) -> int:
     topo = reflexdsl.load(args.topology)
     kernel = reflexdsl.compile(topo, dt=0.005, n_envs=1)
     extra: dict = {}
-    if args.params:
-        param_file = reflexdsl.read_params(args.params, topo)
-        param_file.apply(kernel)
-        extra = dict(param_file.extra)
+    if args.params:  # a per-speed file, or a speed family at --speed
+        from reflexdsl.lang.tools.paramfile import read_family
+
+        family = read_family(args.params, topo)
+        if family.varies:
+            if args.speed is None:
+                raise UserError(f"--speed is needed: {args.params} is a speed family "
+                                f"({', '.join(f'{v:g}' for v in family.speeds)} m/s)")
+            lo, hi = family.speed_range
+            if not lo <= args.speed <= hi:
+                raise UserError(f"--speed {args.speed:g} lies outside the knots of the speed family {args.params} "
+                                f"[{lo:g}, {hi:g}] m/s")
+        at = args.speed if args.speed is not None else None
+        family.apply(kernel, at)
+        extra = family.extra_at(at)
     speed = args.speed if args.speed is not None else extra.get("speed")
     if args.sensitivity:
         return _run_sensitivity(args, kernel, speed)
@@ -179,6 +190,7 @@ def _read_inputs(path: str, kernel):
     """The kernel inputs recorded in `path` (--save-inputs), every part checked before use: the archive's size
     unpacked, the header's types, the arrays' kinds, shapes and values. UserError (exit 1) naming the problem."""
     import zipfile
+    import zlib
 
     import numpy as np
 
@@ -206,8 +218,9 @@ def _read_inputs(path: str, kernel):
         raise
     except RecursionError:
         raise bad("its header is nested too deeply") from None
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, RuntimeError, NotImplementedError) as exc:
-        raise bad(f"{type(exc).__name__}: {exc}") from None  # JSONDecodeError is a ValueError
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error, RuntimeError,
+            NotImplementedError) as exc:  # JSONDecodeError is a ValueError; zlib.error: a damaged packed member
+        raise bad(f"{type(exc).__name__}: {str(exc)[:300]}") from None
     for name, value in arrays.items():
         numeric = value.dtype.kind in "iu" if name == "phases" else value.dtype.kind in "iuf"
         if not numeric or value.ndim not in (1, 2) or not np.isfinite(value).all():

@@ -140,7 +140,7 @@ def probes(settings: ReadinessSettings, slot_names: list[str]) -> list[Probe]:
 def readiness(settings: ReadinessSettings, workers: int = 1, progress=None) -> tuple[list[str], list[ProbeResult]]:
     from reflexdsl.envs.env import compile_controller
 
-    kernel, _extra = compile_controller(settings.topology, settings.params)
+    kernel, _extra = compile_controller(settings.topology, settings.params, speed=settings.speed)
     slot_names = list(kernel.residual_names)
     todo = probes(settings, slot_names)
     jobs = [(p, settings.first_seed + e) for p in todo for e in range(settings.starts)]

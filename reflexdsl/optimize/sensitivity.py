@@ -140,7 +140,7 @@ def sensitivity(settings: SensitivitySettings, names: list[str] | None = None, w
 def _parameter_values(settings: SensitivitySettings) -> dict[str, float]:
     from reflexdsl.envs.env import compile_controller
 
-    kernel, _extra = compile_controller(settings.topology, settings.params)
+    kernel, _extra = compile_controller(settings.topology, settings.params, speed=settings.speed)
     return dict(zip(kernel.param_names, kernel.params.tolist(), strict=True))
 
 

@@ -241,3 +241,11 @@ def test_walk_follows_a_profile_from_several_starts(capsys, tmp_path):
     assert len(doc["starts"][0]["tracking"]) == 1 and doc["starts"][0]["tracking"][0]["at_s"] == pytest.approx(3.3)
     assert doc["starts"][0]["tracking"][0]["realized"] is None  # the 1.5-s walk ends before 3.3 s
     assert png.stat().st_size > 10_000 and "walked        2/2" in out
+
+
+def test_inspect_takes_a_family_at_a_speed_inside_its_knots(capsys):
+    topology = REPO / "topologies" / "h0918_rs2.reflex"
+    assert main(["inspect", str(topology), "--params", str(FAMILY), "--duration", "1"]) == 2
+    assert "is a speed family" in capsys.readouterr().err
+    assert main(["inspect", str(topology), "--params", str(FAMILY), "--speed", "1.4", "--duration", "1"]) == 2
+    assert "outside the knots" in capsys.readouterr().err
