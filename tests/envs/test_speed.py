@@ -245,7 +245,7 @@ def test_walk_follows_a_profile_from_several_starts(capsys, tmp_path):
 
 def test_inspect_takes_a_family_at_a_speed_inside_its_knots(capsys):
     topology = REPO / "topologies" / "h0918_rs2.reflex"
-    assert main(["inspect", str(topology), "--params", str(FAMILY), "--duration", "1"]) == 2
+    assert main(["inspect", str(topology), "--params", str(FAMILY), "--duration", "2"]) == 2
     assert "is a speed family" in capsys.readouterr().err
-    assert main(["inspect", str(topology), "--params", str(FAMILY), "--speed", "1.4", "--duration", "1"]) == 2
+    assert main(["inspect", str(topology), "--params", str(FAMILY), "--speed", "1.4", "--duration", "2"]) == 2
     assert "outside the knots" in capsys.readouterr().err
