@@ -38,10 +38,10 @@ test-fast: $(STAMP)
 	@$(BIN)/python -m reflexdsl.bench.machine
 	MUJOCO_GL=egl $(BIN)/pytest -m "not slow"
 
-# a nightly-size run of the property/fuzz tests (tests/test_reliability.py, tests/lang/test_lang_fuzz.py):
+# a nightly-size run of the property/fuzz tests (tests/test_reliability*.py):
 # 2 000 examples per property instead of CI's 25
 fuzz: $(STAMP)
-	REFLEXDSL_FUZZ_EXAMPLES=2000 MUJOCO_GL=egl $(BIN)/pytest tests/test_reliability.py tests/test_reliability_inputs.py -k "fuzz or any_text or mutated" -q
+	REFLEXDSL_FUZZ_EXAMPLES=2000 MUJOCO_GL=egl $(BIN)/pytest tests/test_reliability*.py -k "fuzz or any_text or mutated" -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check reflexdsl envs agents tests examples

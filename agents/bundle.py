@@ -33,6 +33,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from reflexdsl.errors import UserError
+from reflexdsl.fileio import read_input
+
 from .checkpoint import CheckpointError
 
 FORMAT = "reflexdsl.policy-bundle/1"
@@ -132,14 +135,14 @@ def read_bundle(folder: str | Path) -> Bundle:
         return BundleError(f"{manifest}: {problem}",
                            hint=hint or "a bundle folder is written by tools/ship_policy.py; do not edit its files")
 
-    try:
-        if manifest.stat().st_size > MAX_MANIFEST_BYTES:
-            raise bad(f"over {MAX_MANIFEST_BYTES} bytes; a manifest is a few lines")
-        doc = json.loads(manifest.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise bad(f"cannot be read: {exc.strerror or exc}") from None
+    try:  # a FIFO or a device is refused unread (a read would wait forever), a large file by its size
+        doc = json.loads(read_input(manifest, "bundle manifest", MAX_MANIFEST_BYTES).decode("utf-8"))
+    except UserError as exc:
+        raise bad(exc.message.removeprefix(f"bundle manifest {manifest}: ")) from None
     except (UnicodeDecodeError, ValueError) as exc:
         raise bad(f"is not JSON: {str(exc).splitlines()[0][:200]}") from None
+    except RecursionError:
+        raise bad("is nested too deeply to be a manifest") from None
     if not isinstance(doc, dict):
         raise bad("is not a JSON object")
     if doc.get("format") != FORMAT:

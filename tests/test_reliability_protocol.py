@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from reflexdsl.cli import main
@@ -297,7 +297,9 @@ def test_fuzz_protocol_fields_are_in_bounds_or_a_message(data):
             protocol = parse_protocol("\n".join(lines), "f.toml")
     except UserError as exc:
         assert exc.exit_code == 1 and exc.message.startswith("f.toml:") and len(exc.message) < 20_000
+        event("refused")  # shown by pytest --hypothesis-show-statistics
         return
+    event("valid")
     assert limits.MIN_DURATION_S <= protocol.duration_s <= limits.MAX_DURATION_S
     assert all(0 < c.speed <= limits.MAX_SPEED_M_S for c in protocol.controllers)
     assert 0 <= protocol.starts.position_noise <= limits.MAX_POSITION_NOISE
@@ -558,7 +560,9 @@ def test_fuzz_forged_records_are_damaged_or_sound(cached, tmp_path_factory, data
         result = Cache(out).read(episode.key, episode.spec)
     except DamagedRecord as exc:
         assert exc.reason and exc.key == episode.key
+        event("damaged")
         return
+    event("sound")
     assert 0 <= result["survived_s"] <= episode.spec["duration_s"]
     assert abs(result["speed_m_s"]) <= MAX_REALIZED_SPEED_M_S and isinstance(result["fell"], bool)
 
@@ -582,7 +586,9 @@ def test_fuzz_byte_mutated_cache_files_are_damaged_or_unchanged(cached, tmp_path
             Cache(out).read(episode.key, episode.spec)
     except DamagedRecord as exc:
         assert exc.reason
+        event("damaged")
         return
+    event("sound")
     # read as sound: the bytes mean what they meant (JSON whitespace, say), never another episode's numbers
     if suffix == ".json":
         assert json.loads(blob) == json.loads(before)

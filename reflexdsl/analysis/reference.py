@@ -20,11 +20,13 @@ from typing import Any
 import numpy as np
 
 from reflexdsl.errors import UserError
+from reflexdsl.fileio import read_input
 
 BAND_FORMAT = "reflexdsl-gait-band"
 BAND_FORMAT_VERSION = 1
 CHANNELS = ("hip_flexion_deg", "knee_flexion_deg", "ankle_dorsiflexion_deg", "grf_vertical_bw")
 SHIPPED = {"bovi2011": "gait_reference_bovi2011.json"}
+MAX_BAND_BYTES = 16 << 20  # a band file is a few hundred kilobytes of JSON
 DEFAULT_REFERENCE = "bovi2011"
 
 
@@ -81,14 +83,17 @@ def load_reference(reference: str | Path | ReferenceBands = DEFAULT_REFERENCE) -
 
 def read_band_file(path: str | Path) -> ReferenceBands:
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise UserError(f"{path}: no such band file", exit_code=1)
+    data = read_input(path, "band file", MAX_BAND_BYTES)  # a FIFO, a device or a huge file is refused unread
     try:
-        doc = json.loads(path.read_text())
+        doc = json.loads(data.decode("utf-8"))
     except json.JSONDecodeError as exc:
         raise UserError(f"{path}:{exc.lineno}:{exc.colno}: not valid JSON: {exc.msg}", exit_code=1) from exc
-    except (OSError, UnicodeDecodeError) as exc:
+    except (UnicodeDecodeError, ValueError) as exc:
         raise UserError(f"{path}: cannot read band file ({exc})", exit_code=1) from exc
+    except RecursionError:
+        raise UserError(f"{path}: nested too deeply to be a band file", exit_code=1) from None
     return parse_band_document(doc, origin=str(path))
 
 

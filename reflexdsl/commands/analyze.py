@@ -49,7 +49,7 @@ def run(args) -> int:
                             hint="give one speed for all or one per trajectory", exit_code=2)
         if any(not v > 0 for v in args.speed):
             raise UserError("--speed must be positive (m/s)", exit_code=2)
-    options.check_all(args, {"--speed": options.real(0, 3, lo_open=True), "--skip-first": options.whole(0, 10_000),
+    options.check_all(args, {"--speed": options.speed, "--skip-first": options.whole(0, 10_000),
                              "--skip-last": options.whole(0, 10_000)})
     options.output_path(args.out, "--out", folder=True)
     trajectories = [Trajectory.load(path) for path in args.trajectories]

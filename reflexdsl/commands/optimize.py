@@ -178,8 +178,8 @@ def run(args) -> int:
     if args.perturbed_states < 0:
         raise UserError("--perturbed-states must be 0 or more")
     if args.perturbed_episode is not None and not (math.isfinite(args.perturbed_episode)
-                                                    and 1.0 < args.perturbed_episode <= 600):
-        raise UserError("--perturbed-episode must be longer than 1 s (and at most 600 s)")
+                                                    and 1.0 < args.perturbed_episode <= MAX_DURATION_S):
+        raise UserError(f"--perturbed-episode must be longer than 1 s (and at most {MAX_DURATION_S:g} s)")
     if args.every_slot and not args.slot_offset:
         raise UserError("--every-slot needs --slot-offset", hint="e.g. --every-slot --slot-offset 0.2")
     if args.perturbed_states and not (args.slot_offset or args.slot_ou_std):
@@ -194,6 +194,9 @@ def run(args) -> int:
         "--perturbed-episode": options.real(1, MAX_DURATION_S, lo_open=True)})
     if args.backend == "ray":  # an address where nothing answers would make ray.init retry for minutes
         options.ray_address(args.ray_address, "--ray-address")
+    from reflexdsl.lang.api import read_source
+
+    read_source(args.topology)  # a FIFO, a device or a huge file is E100 here, before the search reads it
     limits = _parse_limits(args.limit)
     family = _family_settings(args)
     weights = ObjectiveWeights()
