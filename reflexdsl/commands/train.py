@@ -465,61 +465,6 @@ def _check_gym_kwargs(env_id: str, kwargs: dict) -> None:
                 continue
             known = [n for n, p in parameters.items() if p.kind is not inspect.Parameter.VAR_POSITIONAL
                      and n != "self"] + list(GYM_MAKE_ARGUMENTS)
-            close = difflib.get_close_matches(name, known, n=1)
-            raise UserError(f"--env-kwarg {name}: unexpected keyword argument {name!r} for {env_id}",
-                            hint="check the --env-kwarg values; " + (f"did you mean {close[0]}?" if close
-                                                                     else f"it takes {', '.join(known)}"))
-        default = parameter.default
-        if name == "render_mode":
-            modes = metadata.get("render_modes", [])
-            if value is not None and value not in modes:
-                raise UserError(f"--env-kwarg render_mode: {env_id} renders {', '.join(map(repr, modes)) or 'nothing'}, "
-                                f"not {shown}")
-        elif isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise UserError(f"--env-kwarg {name}: {env_id} takes true or false (default {default}), got {shown}")
-        elif isinstance(default, int | float):
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise UserError(f"--env-kwarg {name}: {env_id} takes a finite number (default {default!r}), "
-                                f"got {shown}")
-        elif isinstance(default, str) and not isinstance(value, str):
-            raise UserError(f"--env-kwarg {name}: {env_id} takes a string (default {default!r}), got {shown}")
-
-
-# what gym.make itself takes besides the env's own arguments
-GYM_MAKE_ARGUMENTS = {"max_episode_steps": int, "disable_env_checker": bool}
-
-
-def _check_gym_kwargs(env_id: str, kwargs: dict) -> None:
-    """--env-kwarg values for a Gymnasium env, against its constructor's signature (exit 2 before any env is
-    built): a name it has (or gym.make's own), and a value of its default's kind (a number for g=10.0), a
-    render_mode it lists. An env whose constructor takes **kwargs accepts any name."""
-    import inspect
-
-    import gymnasium as gym
-
-    spec = gym.spec(env_id)
-    try:
-        creator = gym.envs.registration.load_env_creator(spec.entry_point) if isinstance(spec.entry_point, str) \
-            else spec.entry_point
-        parameters = inspect.signature(creator).parameters
-    except (ImportError, AttributeError, TypeError, ValueError):
-        return  # not inspectable here: gym.make's own error stands
-    open_ended = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values())
-    metadata = getattr(creator, "metadata", {}) or {}
-    for name, value in kwargs.items():
-        shown = repr(value) if len(repr(value)) <= 60 else f"{repr(value)[:40]}…"
-        if name in GYM_MAKE_ARGUMENTS:
-            kind = GYM_MAKE_ARGUMENTS[name]
-            if value is not None and not (isinstance(value, kind) and (kind is bool or not isinstance(value, bool))):
-                raise UserError(f"--env-kwarg {name}: gym.make takes {kind.__name__}, got {shown}")
-            continue
-        parameter = parameters.get(name)
-        if parameter is None or parameter.kind in (inspect.Parameter.VAR_POSITIONAL, inspect.Parameter.VAR_KEYWORD):
-            if open_ended:
-                continue
-            known = [n for n, p in parameters.items() if p.kind is not inspect.Parameter.VAR_POSITIONAL
-                     and n != "self"] + list(GYM_MAKE_ARGUMENTS)
             close = [k for k in known if k.lower() == name.lower()] or difflib.get_close_matches(name, known, n=1)
             raise UserError(f"--env-kwarg {name}: unexpected keyword argument {name!r} for {env_id}",
                             hint="check the --env-kwarg values; " + (f"did you mean {close[0]}?" if close
