@@ -59,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per round (default 10)")
     p.add_argument("--repeats", type=int, default=3, help="rounds; the best is kept (default 3)")
     p.add_argument("--ours-mjcf", default=None, help="also run on this MJCF (reflexdsl's body), exo off")
+    p.add_argument("--unwrapped", action="store_true",
+                   help="step myosuite's env itself, not through gymnasium's wrappers (whose attribute forwarding "
+                        "warns on every access in the gymnasium 0.29 MyoAssist pins): how much of its time that is")
     p.add_argument("--wall", action="store_true", help="time with the wall clock instead of process CPU time")
     p.add_argument("--out", default=None, help="write the JSON here (default: standard output's last line)")
     args = p.parse_args(argv)
@@ -104,7 +107,7 @@ def run(args) -> dict:
             exo_bool=config["exo_bool"], fixed_exo=config["fixed_exo"], n_points=config["n_points"],
             use_4param_spline=config["use_4param_spline"], max_torque=config["max_torque"], model=config["model"])
 
-    runs.append(_measure("its model", _quiet(its_model), args.seconds, args.repeats, clock, dict(
+    runs.append(_measure("its model", _quiet(its_model, args.unwrapped), args.seconds, args.repeats, clock, dict(
         model_file=_model_file(peer, config), params_file=os.path.relpath(params_path, peer),
         config_file=os.path.relpath(bat_path, peer), exo=bool(config["exo_bool"]), delayed=bool(config["delayed"]))))
     if args.ours_mjcf:
@@ -118,7 +121,7 @@ def run(args) -> dict:
                     exo_bool=False, model="custom", model_path=_adapt(args.ours_mjcf, folder))
 
             try:
-                env = _quiet(our_model)
+                env = _quiet(our_model, args.unwrapped)
             except Exception as exc:  # noqa: BLE001  (a model the interface cannot drive: say why, run the rest)
                 runs.append({"name": "our MJCF", "model_file": os.path.abspath(args.ours_mjcf),
                              "skipped": f"MyoAssist's interface refuses it: {type(exc).__name__}: {exc}"[:300]})
@@ -129,6 +132,7 @@ def run(args) -> dict:
                     exo=False, delayed=bool(config["delayed"]))))
     return {"peer": peer, "commit": _commit(peer), "python": sys.executable, "versions": _versions(),
             "clock": "wall-clock" if args.wall else "process CPU", "seconds": args.seconds, "repeats": args.repeats,
+            "unwrapped": args.unwrapped,
             "runs": runs}
 
 
@@ -194,13 +198,17 @@ def _adapt(mjcf: str, folder: str) -> str:
 
 
 # ---------------------------------------------------------------------------------------------- timing
-def _quiet(make):
-    """make(), its prints (the interface prints on a parameter-count mismatch) kept off standard output."""
+def _quiet(make, unwrapped: bool = False):
+    """make(), its prints (the interface prints on a parameter-count mismatch) kept off standard output; with
+    `unwrapped`, the interface then steps the myosuite env without gymnasium's wrappers around it."""
     import contextlib
     import io
 
     with contextlib.redirect_stdout(io.StringIO()):
-        return make()
+        env = make()
+    if unwrapped:
+        env.env = env.env.unwrapped
+    return env
 
 
 def _measure(name: str, env, seconds: float, repeats: int, clock, about: dict) -> dict:

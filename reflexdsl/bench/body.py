@@ -7,7 +7,8 @@ Ours, in this process, each loop `seconds` simulated seconds of 5 ms control ste
            timed alone and subtracted), controls held over the step;
 - walker:  `Walker.control_step()`: gait phases, reflex kernel, physics, health check, sensors;
 - env:     the Gymnasium env in reflex mode, the body's shipped topology and parameter file (the topology's literal
-           values where the file does not exist yet): the walker loop plus observation and reward every env step.
+           values where there is none yet, or a file given): the walker loop plus observation and reward every
+           env step.
 
 The peer, in a subprocess (tools/myoassist_reflex.py under the peer's python, which imports the checkout at run
 time), each run `seconds` simulated seconds of its 10 ms control steps (10 physics steps of 1 ms): its reflex
@@ -117,6 +118,7 @@ class Peer:
     python: str
     versions: dict
     runs: list[dict]  # the driver's runs as it wrote them (files, configuration, walk)
+    unwrapped: bool = False  # stepped myosuite's env without gymnasium's wrappers (--peer-unwrapped)
 
 
 @dataclass
@@ -124,6 +126,7 @@ class BodyBench:
     body: str
     topology: str
     params: str | None  # None: the topology's literal values
+    params_note: str  # where the values came from, in words
     clock: str
     seconds: float  # simulated seconds per loop and round
     repeats: int
@@ -157,9 +160,11 @@ def peer_python(checkout: str, given: str | None = None) -> str:
 
 
 def measure_body(body: str, seconds: float = 10.0, repeats: int = 3, peer: str | None = None,
-                 python: str | None = None, wall: bool = False, peer_timeout: float | None = None) -> BodyBench:
-    """Ours (raw, walker, env) on `body` and, with `peer` (a checkout), MyoAssist's controller in a subprocess.
-    ValueError for a body the env refuses; PeerError when the peer's run fails."""
+                 python: str | None = None, wall: bool = False, peer_timeout: float | None = None,
+                 unwrapped: bool = False, params: str | None = None) -> BodyBench:
+    """Ours (raw, walker, env) on `body` and, with `peer` (a checkout), MyoAssist's controller in a subprocess
+    (with `unwrapped`, stepping myosuite's env without gymnasium's wrappers). ValueError for a body the env
+    refuses; PeerError when the peer's run fails."""
     import mujoco
     import numpy as np
 
@@ -171,8 +176,7 @@ def measure_body(body: str, seconds: float = 10.0, repeats: int = 3, peer: str |
     if desc.defaults is None:
         raise ValueError(f"body {desc.name} ships no topology to walk it with")
     topology = TOPOLOGIES / desc.defaults.topology
-    params = TOPOLOGIES / desc.defaults.params if desc.defaults.params else None
-    params = params if params is not None and params.exists() else None
+    params, params_note = shipped_params(desc, params)
     clock = time.perf_counter if wall else time.process_time
     load = {"start": _load_average()}
     env = make("reflex", topology=topology, params=params, body=body, duration_s=1e6)
@@ -195,17 +199,33 @@ def measure_body(body: str, seconds: float = 10.0, repeats: int = 3, peer: str |
     finally:
         env.close()
     result = BodyBench(body=desc.name, topology=str(topology), params=str(params) if params else None,
+                       params_note=params_note,
                        clock="wall-clock" if wall else "process CPU", seconds=seconds, repeats=repeats,
                        machine={**describe_machine(), "mujoco": mujoco.__version__}, rows=rows, ratios=[], load=load)
     if peer is None:
         result.peer_hint = PEER_HINT
     else:
-        result.peer = run_peer(peer, python, seconds, repeats, mjcf, wall, peer_timeout)
+        result.peer = run_peer(peer, python, seconds, repeats, mjcf, wall, peer_timeout, unwrapped)
         result.rows += peer_rows(result.peer)
     set_other_time(result.rows)
     result.ratios = comparisons(result.rows)
     load["end"] = _load_average()
     return result
+
+
+def shipped_params(desc, given: str | None = None):
+    """(parameter file or None, how the values were chosen): `given`, else the body's shipped file if it exists,
+    else the topology's literal values."""
+    from reflexdsl.resources import TOPOLOGIES
+
+    if given is not None:
+        return Path(given), "given"
+    if not desc.defaults.params:
+        return None, "the topology's values (the body ships no parameter file)"
+    path = TOPOLOGIES / desc.defaults.params
+    if not path.exists():
+        return None, f"the topology's values (its parameter file {desc.defaults.params} does not exist yet)"
+    return path, "the body's shipped file"
 
 
 def _record(env, n_steps: int):
@@ -233,7 +253,7 @@ def _record(env, n_steps: int):
 
 # ---------------------------------------------------------------------------------------------- the peer
 def run_peer(checkout: str, python: str | None, seconds: float, repeats: int, ours_mjcf: str | None,
-             wall: bool = False, timeout: float | None = None) -> Peer:
+             wall: bool = False, timeout: float | None = None, unwrapped: bool = False) -> Peer:
     """Run tools/myoassist_reflex.py on `checkout` under the peer's python; its JSON as a Peer. PeerError when the
     driver is missing, times out or fails (with the end of what it printed)."""
     if not DRIVER.is_file():
@@ -248,6 +268,8 @@ def run_peer(checkout: str, python: str | None, seconds: float, repeats: int, ou
             argv += ["--ours-mjcf", ours_mjcf]
         if wall:
             argv.append("--wall")
+        if unwrapped:
+            argv.append("--unwrapped")
         try:
             done = subprocess.run(argv, capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
         except FileNotFoundError:
@@ -258,7 +280,8 @@ def run_peer(checkout: str, python: str | None, seconds: float, repeats: int, ou
             tail = "\n".join((done.stderr or done.stdout).strip().splitlines()[-6:])
             raise PeerError(f"MyoAssist's run failed (exit {done.returncode}, python {python}):\n{tail}")
         report = json.loads(out.read_text(encoding="utf-8"))
-    return Peer(report["peer"], report.get("commit"), report["python"], report["versions"], report["runs"])
+    return Peer(report["peer"], report.get("commit"), report["python"], report["versions"], report["runs"],
+                bool(report.get("unwrapped")))
 
 
 def peer_rows(peer: Peer) -> list[Row]:

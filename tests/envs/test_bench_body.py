@@ -106,7 +106,9 @@ def test_the_comparisons_divide_the_rows_and_hold_the_goal_both_ways():
     (["--seconds", "nan"], 2, "--seconds must be in [0.05, 600]"),
     (["--repeats", "0"], 2, "--repeats must be in [1, 100]"),
     (["--peer", "no/such/folder"], 1, "no/such/folder: no such folder"),
+    (["--params", "no/such.params.json"], 1, "no/such.params.json: no such parameter file"),
     (["--peer-python", sys.executable], 2, "--peer-python needs --peer"),
+    (["--peer-unwrapped"], 2, "--peer-unwrapped needs --peer"),
 ])
 def test_bench_body_bad_options(capsys, argv, code, message):
     assert main(["bench", "body", *argv]) == code
@@ -203,4 +205,4 @@ def test_bench_body_runs_myoassists_controller_beside_ours(capsys):
     assert [run["name"] for run in peer["runs"]] == ["its model", "our MJCF"]
     its = peer["runs"][0]
     assert its["model_file"].endswith("myoLeg22_2D_TUTORIAL.xml") and its["exo"] and not its["delayed"]
-    assert "mujoco" in peer["versions"] and peer["checkout"] == os.path.abspath(_checkout())
+    assert "mujoco" in peer["versions"] and peer["checkout"] == os.path.abspath(_checkout()) and not peer["unwrapped"]

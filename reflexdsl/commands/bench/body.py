@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import shutil
+from pathlib import Path
 
 from reflexdsl.bench import body as bench
 from reflexdsl.errors import UserError
@@ -28,11 +29,17 @@ def register(subparsers) -> None:
     p.add_argument("--body", default=None,
                    help="a registered body or a .body.toml path (default: the one built from assist-sim, "
                         "MyoAssist's planar legs: myolegs22)")
+    p.add_argument("--params", default=None, metavar="FILE",
+                   help="a parameter file for the body's topology (default: the body's shipped one if it exists, "
+                        "else the topology's values)")
     p.add_argument("--peer", default=None, metavar="PATH",
                    help="a MyoAssist checkout (git clone of neumovelab/myoassist): also run its reflex controller")
     p.add_argument("--peer-python", default=None, metavar="PYTHON",
                    help=f"the python with the checkout's requirements (default: ${bench.ENV_PYTHON}, else "
                         "PATH/.venv/bin/python, else this one)")
+    p.add_argument("--peer-unwrapped", action="store_true",
+                   help="let MyoAssist's interface step myosuite's env without gymnasium's wrappers around it (in "
+                        "the gymnasium 0.29 it pins, their attribute forwarding warns on every access): its best case")
     p.add_argument("--seconds", type=float, default=10.0, metavar="S",
                    help="simulated seconds per loop and round, on each side (default 10)")
     p.add_argument("--repeats", type=int, default=3, metavar="R", help="rounds; best kept (default 3)")
@@ -62,6 +69,8 @@ def _check(args) -> str:
         raise UserError(f"--seconds must be in [0.05, 600] simulated seconds, got {args.seconds:g}")
     if not 1 <= args.repeats <= 100:
         raise UserError(f"--repeats must be in [1, 100], got {args.repeats}")
+    if args.params is not None and not Path(args.params).is_file():
+        raise UserError(f"{args.params}: no such parameter file", exit_code=1)
     if args.peer is not None:
         problem = bench.peer_problem(args.peer)
         if problem is not None:
@@ -72,15 +81,16 @@ def _check(args) -> str:
         if shutil.which(python) is None:
             raise UserError(f"the peer's python {python} is not an executable", hint=f"--peer-python, "
                             f"${bench.ENV_PYTHON} or PATH/.venv/bin/python (docs/PERFORMANCE.md)", exit_code=1)
-    elif args.peer_python is not None:
-        raise UserError("--peer-python needs --peer")
+    elif args.peer_python is not None or args.peer_unwrapped:
+        raise UserError(f"{'--peer-python' if args.peer_python is not None else '--peer-unwrapped'} needs --peer")
     return _body(args.body)
 
 
 def run(args) -> int:
     body = _check(args)
     try:
-        result = bench.measure_body(body, args.seconds, args.repeats, args.peer, args.peer_python, args.wall)
+        result = bench.measure_body(body, args.seconds, args.repeats, args.peer, args.peer_python, args.wall,
+                                    unwrapped=args.peer_unwrapped, params=args.params)
     except bench.PeerError as exc:
         raise UserError(str(exc), hint=f"run the driver alone to see all: python tools/myoassist_reflex.py --peer "
                                        f"{args.peer} --seconds 1 --repeats 1", exit_code=1) from None
@@ -94,8 +104,8 @@ def run(args) -> int:
 
 
 def _print(result: bench.BodyBench) -> None:
-    print(f"reflexdsl bench body: {result.body}, {result.topology}"
-          + (f"  params {result.params}" if result.params else "  (no parameter file yet: the topology's values)"))
+    print(f"reflexdsl bench body: {result.body}, {result.topology}; "
+          + (f"params {result.params} ({result.params_note})" if result.params else result.params_note))
     load = result.load
     print(machine_line(result.machine) + f"; load average {load.get('start')} at the start, {load.get('end')} at "
           "the end")
@@ -120,7 +130,8 @@ def _print(result: bench.BodyBench) -> None:
     if result.peer is not None:
         p = result.peer
         versions = ", ".join(f"{k} {v}" for k, v in p.versions.items())
-        print(f"peer: {p.checkout}" + (f" at {p.commit[:12]}" if p.commit else "") + f"; {p.python} ({versions})")
+        print(f"peer: {p.checkout}" + (f" at {p.commit[:12]}" if p.commit else "") + f"; {p.python} ({versions})"
+              + ("; stepping myosuite's env without gymnasium's wrappers" if p.unwrapped else ""))
         for run in p.runs:
             if run.get("skipped"):
                 print(f"  {run['name']}: not run: {run['skipped']}")
