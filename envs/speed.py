@@ -171,24 +171,39 @@ def schedule_problem(changes) -> str | None:
 class SpeedFollower:
     """Puts a walker's controller on the parameters of its speed family at the current target speed.
 
-    `family` is a `reflexdsl.lang.tools.paramfile.ParamFamily` (None, or one of one speed: nothing to follow);
-    `params_at(t)` returns the kernel's parameter vector for the target at time t when it differs from the one
-    last returned, else None, so a constant target never touches the kernel after the reset.
+    `family` is a `reflexdsl.lang.tools.paramfile.ParamFamily` (None, or one of one speed: nothing to follow). With
+    the family's `transition_rate` (m/s per s) the controller's speed moves toward the target at most that fast, so
+    a step of the target becomes a ramp of the parameters; without one it is the target. `params_at(t)`, called
+    once per control step in time order, returns the kernel's parameter vector when the controller's speed differs
+    from the one last returned, else None: a constant target never touches the kernel after the reset.
     """
 
     def __init__(self, schedule: SpeedSchedule, family=None):
         self.schedule = schedule
         self.family = family
         self.active = family is not None and family.varies and not schedule.is_constant
+        self.rate = getattr(family, "transition_rate", None)
         self._speed: float | None = None
+        self._time = 0.0
 
     def reset(self) -> None:
         self._speed = self.schedule.initial
+        self._time = 0.0
+
+    @property
+    def speed(self) -> float | None:
+        """The speed the controller's parameters are at."""
+        return self._speed
 
     def params_at(self, t: float):
         if not self.active:
             return None
-        speed = self.schedule.at(t)
+        target = self.schedule.at(t)
+        speed = target
+        if self.rate is not None and self._speed is not None:
+            most = self.rate * max(t - self._time, 0.0)
+            speed = min(max(target, self._speed - most), self._speed + most)
+        self._time = t
         if speed == self._speed:
             return None
         self._speed = speed

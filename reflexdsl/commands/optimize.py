@@ -74,6 +74,9 @@ def register(subparsers) -> None:
     p.add_argument("--family-schedule", action="append", default=[], metavar="PROFILE",
                    help="with --family: one more episode per candidate whose target follows PROFILE "
                         "(e.g. 0.8@0,1.2@4~1,0.8@7~1, repeatable; the parameters follow the target)")
+    p.add_argument("--transition-rate", type=float, metavar="R",
+                   help="with --family: the family's parameters follow a changing target at most R m/s per s "
+                        "(written into --out; default: the --init family's, else at once)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint beside --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out parameter file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (for logs)")
@@ -118,7 +121,7 @@ def _family_settings(args):
     from reflexdsl.optimize.objective import FamilySettings
 
     family_only = (("--free-knots", args.free_knots), ("--family-speeds", args.family_speeds),
-                   ("--family-schedule", args.family_schedule))
+                   ("--family-schedule", args.family_schedule), ("--transition-rate", args.transition_rate))
     if args.family is None:
         for flag, value in family_only:
             if value:
@@ -146,7 +149,15 @@ def _family_settings(args):
         except ValueError as exc:
             raise UserError(f"--family-schedule {text}: {exc}") from None
         schedules.append(schedule.text())
-    return FamilySettings(knots=knots, free=free, speeds=speeds, schedules=tuple(schedules))
+    rate = args.transition_rate
+    if rate is None and args.init:
+        import reflexdsl
+        from reflexdsl.lang.tools.paramfile import read_family
+
+        rate = read_family(args.init, reflexdsl.load(args.topology)).transition_rate
+    if rate is not None:
+        options.check("--transition-rate", rate, options.real(0, 100, lo_open=True))
+    return FamilySettings(knots=knots, free=free, speeds=speeds, schedules=tuple(schedules), transition_rate=rate)
 
 
 def run(args) -> int:

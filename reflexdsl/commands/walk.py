@@ -75,6 +75,10 @@ def run(args) -> int:
                         exit_code=1)
     schedule = _schedule(args)
     pushes, weakness = scenario_from_args(args)
+    if schedule is None:
+        from reflexdsl.envs.speed import SpeedSchedule
+
+        schedule = SpeedSchedule.constant(float(args.speed))
     options.check_all(args, {"--starts": options.whole(1, 10_000)})
     options.output_path(args.json, "--json")
     options.output_path(args.speed_figure, "--speed-figure")
@@ -182,14 +186,13 @@ def _make_env(args, mode, pushes, weakness, residual, record, target=None):
 
 
 def _schedule(args):
-    """The target as a SpeedSchedule (a constant --speed, default 1.2, or --speed-profile); sets args.speed to its
-    start. UserError (exit 2) for a malformed profile, one beyond --duration, or --speed given with it."""
+    """--speed-profile as a SpeedSchedule (None without one: the constant --speed, default 1.2); sets args.speed to
+    its start. UserError (exit 2) for a malformed profile, one beyond --duration, or --speed given with it."""
     from reflexdsl.envs.speed import SpeedSchedule
 
     if args.speed_profile is None:
         args.speed = 1.2 if args.speed is None else args.speed
-        options.check_all(args, {"--speed": options.speed})
-        return SpeedSchedule.constant(float(args.speed))
+        return None
     if args.speed is not None:
         raise UserError("--speed and --speed-profile exclude each other: the profile's first entry is the start speed")
     try:

@@ -330,4 +330,5 @@ def _write_family_result(config, topo, space: SearchSpace, state: dict, validate
     knots = [Knot(speed, params, offsets, height)
              for speed, (params, offsets, height) in zip(space.knots, space.split_family(state["best_x"]),
                                                          strict=True)]
-    write_family(config.out, topo, knots, {"optimization": _optimization_record(config, state, validated, best)})
+    write_family(config.out, topo, knots, {"optimization": _optimization_record(config, state, validated, best)},
+                 transition_rate=config.settings.family.transition_rate)

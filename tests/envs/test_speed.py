@@ -249,3 +249,44 @@ def test_inspect_takes_a_family_at_a_speed_inside_its_knots(capsys):
     assert "is a speed family" in capsys.readouterr().err
     assert main(["inspect", str(topology), "--params", str(FAMILY), "--speed", "1.4", "--duration", "2"]) == 2
     assert "outside the knots" in capsys.readouterr().err
+
+
+def test_a_transition_rate_turns_a_step_of_the_target_into_a_ramp_of_the_parameters():
+    from reflexdsl.envs.speed import SpeedFollower
+
+    class Family:  # what SpeedFollower reads of a ParamFamily
+        varies, transition_rate = True, 0.4
+
+        def vector(self, speed):
+            return np.array([speed])
+
+    follower = SpeedFollower(SpeedSchedule.parse("0.8@0,1.2@1,0.8@3"), Family())
+    follower.reset()
+    speeds = {}
+    for k in range(801):  # control steps of 5 ms
+        t = k * 0.005
+        p = follower.params_at(t)
+        speeds[round(t, 3)] = follower.speed
+        assert p is None or p[0] == follower.speed
+    # 0.4 m/s per s from the step's control step on (one 5-ms step of 0.002 m/s ahead of the clock)
+    assert speeds[0.995] == 0.8 and speeds[1.5] == pytest.approx(1.002) and speeds[2.0] == pytest.approx(1.2)
+    assert speeds[3.5] == pytest.approx(0.998) and speeds[4.0] == pytest.approx(0.8)
+    Family.transition_rate = None
+    follower = SpeedFollower(SpeedSchedule.parse("0.8@0,1.2@1"), Family())
+    follower.reset()
+    assert follower.params_at(0.995) is None and follower.params_at(1.0)[0] == 1.2  # at once without a rate
+
+
+def test_a_family_file_carries_its_transition_rate(tmp_path):
+    import reflexdsl
+    from reflexdsl.lang.tools.paramfile import read_family, write_family
+
+    topo = reflexdsl.load(REPO / "topologies" / "h0918_rs2.reflex")
+    family = read_family(FAMILY, topo)
+    write_family(tmp_path / "r.speeds.params.json", topo, family.knots, transition_rate=0.4)
+    assert read_family(tmp_path / "r.speeds.params.json", topo).transition_rate == 0.4
+    doc = json.loads((tmp_path / "r.speeds.params.json").read_text())
+    doc["transition_rate_m_s2"] = 0
+    (tmp_path / "r.speeds.params.json").write_text(json.dumps(doc))
+    with pytest.raises(reflexdsl.ReflexError, match="not a rate"):
+        read_family(tmp_path / "r.speeds.params.json", topo)
