@@ -124,7 +124,9 @@ def run(args) -> dict:
                 env = _quiet(our_model, args.unwrapped)
             except Exception as exc:  # noqa: BLE001  (a model the interface cannot drive: say why, run the rest)
                 runs.append({"name": "our MJCF", "model_file": os.path.abspath(args.ours_mjcf),
-                             "skipped": f"MyoAssist's interface refuses it: {type(exc).__name__}: {exc}"[:300]})
+                             "skipped": "MyoAssist's interface cannot drive it (it looks up its own names: keyframe "
+                                        f"{config['init_pose']}, actuators such as glutmax_r, bodies talus_r, torso, "
+                                        f"head, sensors r_foot ...): {type(exc).__name__}: {exc}"[:400]})
             else:
                 runs.append(_measure("our MJCF", env, args.seconds, args.repeats, clock, dict(
                     model_file=os.path.abspath(args.ours_mjcf), params_file=os.path.relpath(params_path, peer)
