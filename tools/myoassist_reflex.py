@@ -70,6 +70,15 @@ def main(argv: list[str] | None = None) -> int:
     except PeerError as exc:
         print(f"myoassist_reflex: {exc}", file=sys.stderr)
         return 1
+    except Exception as exc:  # noqa: BLE001  (MyoAssist failing inside: one line, where, for the bench to show)
+        import traceback
+
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        print(f"myoassist_reflex: MyoAssist's run failed: {type(exc).__name__}: {exc} (at {where.filename}:"
+              f"{where.lineno}; MYOASSIST_TRACEBACK=1 for the whole traceback)", file=sys.stderr)
+        if os.environ.get("MYOASSIST_TRACEBACK"):
+            traceback.print_exc()
+        return 1
     text = json.dumps(result, indent=2)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:

@@ -277,7 +277,8 @@ def run_peer(checkout: str, python: str | None, seconds: float, repeats: int, ou
         except subprocess.TimeoutExpired:
             raise PeerError(f"MyoAssist's run did not finish in {timeout:.0f} s") from None
         if done.returncode != 0 or not out.is_file():
-            tail = "\n".join((done.stderr or done.stdout).strip().splitlines()[-6:])
+            lines = [line for line in (done.stderr or done.stdout).strip().splitlines() if "myoassist_reflex:" in line]
+            tail = "\n".join(lines[-3:] or (done.stderr or done.stdout).strip().splitlines()[-3:])
             raise PeerError(f"MyoAssist's run failed (exit {done.returncode}, python {python}):\n{tail}")
         report = json.loads(out.read_text(encoding="utf-8"))
     return Peer(report["peer"], report.get("commit"), report["python"], report["versions"], report["runs"],

@@ -9,7 +9,7 @@ TARGETS = (kernel, env, body, eval, train)
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser("bench", help="measure kernel, env, evaluation and training speed",
+    parser = subparsers.add_parser("bench", help="measure kernel, env, body (against MyoAssist), evaluation and training speed",
                                    description=__doc__.splitlines()[0])
     targets = parser.add_subparsers(dest="bench_target", metavar="TARGET")
     for target in TARGETS:

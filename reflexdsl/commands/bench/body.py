@@ -92,8 +92,10 @@ def run(args) -> int:
         result = bench.measure_body(body, args.seconds, args.repeats, args.peer, args.peer_python, args.wall,
                                     unwrapped=args.peer_unwrapped, params=args.params)
     except bench.PeerError as exc:
-        raise UserError(str(exc), hint=f"run the driver alone to see all: python tools/myoassist_reflex.py --peer "
-                                       f"{args.peer} --seconds 1 --repeats 1", exit_code=1) from None
+        python = bench.peer_python(args.peer, args.peer_python)
+        raise UserError(str(exc), hint=f"run the driver alone to see all: MYOASSIST_TRACEBACK=1 {python} "
+                                       f"{bench.DRIVER} --peer {args.peer} --seconds 1 --repeats 1",
+                        exit_code=1) from None
     except ValueError as exc:
         raise UserError(str(exc), exit_code=1) from None
     if args.json:
