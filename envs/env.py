@@ -227,6 +227,9 @@ def check_schedule(schedule: SpeedSchedule, family, duration_s: float) -> None:
     schedule.check_within(duration_s)
     if family is not None and family.varies:
         lo, hi = family.speed_range
+        if schedule.is_constant and not lo <= schedule.initial <= hi:
+            raise ValueError(f"the target speed {schedule.initial:g} m/s lies outside the knots of the speed family "
+                             f"{family.path} [{lo:g}, {hi:g}] m/s")
         schedule.check_within(duration_s, lo, hi, f"the knots of the speed family {family.path}")
 
 

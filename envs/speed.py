@@ -172,8 +172,9 @@ class SpeedFollower:
     """Puts a walker's controller on the parameters of its speed family at the current target speed.
 
     `family` is a `reflexdsl.lang.tools.paramfile.ParamFamily` (None, or one of one speed: nothing to follow). With
-    the family's `transition_rate` (m/s per s) the controller's speed moves toward the target at most that fast, so
-    a step of the target becomes a ramp of the parameters; without one it is the target. `params_at(t)`, called
+    the family's `transition_rate` (m/s per s) the controller's speed moves toward the target at most that fast
+    (slowing down at most `deceleration_rate`, when the family gives one), so a step of the target becomes a ramp
+    of the parameters; without one it is the target. `params_at(t)`, called
     once per control step in time order, returns the kernel's parameter vector when the controller's speed differs
     from the one last returned, else None: a constant target never touches the kernel after the reset.
     """
@@ -183,6 +184,7 @@ class SpeedFollower:
         self.family = family
         self.active = family is not None and family.varies and not schedule.is_constant
         self.rate = getattr(family, "transition_rate", None)
+        self.down_rate = getattr(family, "deceleration_rate", None) or self.rate  # slowing down, if it differs
         self._speed: float | None = None
         self._time = 0.0
 
@@ -201,8 +203,8 @@ class SpeedFollower:
         target = self.schedule.at(t)
         speed = target
         if self.rate is not None and self._speed is not None:
-            most = self.rate * max(t - self._time, 0.0)
-            speed = min(max(target, self._speed - most), self._speed + most)
+            elapsed = max(t - self._time, 0.0)
+            speed = min(max(target, self._speed - self.down_rate * elapsed), self._speed + self.rate * elapsed)
         self._time = t
         if speed == self._speed:
             return None

@@ -255,7 +255,7 @@ def test_a_transition_rate_turns_a_step_of_the_target_into_a_ramp_of_the_paramet
     from reflexdsl.envs.speed import SpeedFollower
 
     class Family:  # what SpeedFollower reads of a ParamFamily
-        varies, transition_rate = True, 0.4
+        varies, transition_rate, deceleration_rate = True, 0.4, None
 
         def vector(self, speed):
             return np.array([speed])
@@ -271,7 +271,13 @@ def test_a_transition_rate_turns_a_step_of_the_target_into_a_ramp_of_the_paramet
     # 0.4 m/s per s from the step's control step on (one 5-ms step of 0.002 m/s ahead of the clock)
     assert speeds[0.995] == 0.8 and speeds[1.5] == pytest.approx(1.002) and speeds[2.0] == pytest.approx(1.2)
     assert speeds[3.5] == pytest.approx(0.998) and speeds[4.0] == pytest.approx(0.8)
-    Family.transition_rate = None
+    Family.deceleration_rate = 0.2  # slowing down at its own rate
+    follower = SpeedFollower(SpeedSchedule.parse("1.2@0,0.8@1"), Family())
+    follower.reset()
+    for k in range(301):
+        follower.params_at(k * 0.005)
+    assert follower.speed == pytest.approx(1.2 - 0.2 * 0.505)
+    Family.transition_rate = Family.deceleration_rate = None
     follower = SpeedFollower(SpeedSchedule.parse("0.8@0,1.2@1"), Family())
     follower.reset()
     assert follower.params_at(0.995) is None and follower.params_at(1.0)[0] == 1.2  # at once without a rate
@@ -283,8 +289,9 @@ def test_a_family_file_carries_its_transition_rate(tmp_path):
 
     topo = reflexdsl.load(REPO / "topologies" / "h0918_rs2.reflex")
     family = read_family(FAMILY, topo)
-    write_family(tmp_path / "r.speeds.params.json", topo, family.knots, transition_rate=0.4)
-    assert read_family(tmp_path / "r.speeds.params.json", topo).transition_rate == 0.4
+    write_family(tmp_path / "r.speeds.params.json", topo, family.knots, transition_rate=0.4, deceleration_rate=0.1)
+    again = read_family(tmp_path / "r.speeds.params.json", topo)
+    assert again.transition_rate == 0.4 and again.deceleration_rate == 0.1
     doc = json.loads((tmp_path / "r.speeds.params.json").read_text())
     doc["transition_rate_m_s2"] = 0
     (tmp_path / "r.speeds.params.json").write_text(json.dumps(doc))

@@ -244,7 +244,7 @@ def carry_params(path: str | os.PathLike, topo: Topology) -> Carried:
 # the target speed; outside the knots the nearest knot holds (no extrapolation). A per-speed file is a family of
 # one knot: its values at every speed. An optional "transition_rate_m_s2" says how fast the parameters may follow
 # a changing target (m/s per s; envs/speed.py SpeedFollower): a step of the target becomes a ramp of the
-# parameters.
+# parameters; "deceleration_rate_m_s2" another rate for a falling target.
 
 FAMILY_FORMAT = "reflexdsl.params-family/1"
 MAX_KNOTS = 64
@@ -269,6 +269,7 @@ class ParamFamily:
     knots: list[Knot]
     extra: dict[str, Any] = field(default_factory=dict)
     transition_rate: float | None = None  # m/s per s: how fast the parameters follow the target (None: at once)
+    deceleration_rate: float | None = None  # m/s per s when the target falls (None: transition_rate)
 
     @property
     def varies(self) -> bool:
@@ -402,16 +403,20 @@ def read_family(path: str | os.PathLike, topo: Topology) -> ParamFamily:
         values = np.array([_checked_value(where, spec, params[spec.name]) for spec in table.specs])
         knots.append(Knot(float(speed), values, {n: float(v) for n, v in knot_extra.get("init_offsets", {}).items()},
                           float(knot_extra.get("pelvis_height_offset", 0.0))))
-    rate = doc.get("transition_rate_m_s2")
-    if rate is not None and not (_finite(rate) and 0 < rate <= 100):
-        raise fail("E702", f"`transition_rate_m_s2` = {rate!r} is not a rate in (0, 100] m/s per s")
-    return ParamFamily(where, str(doc["topology"]), want_hash, table.names, knots, extra,
-                       None if rate is None else float(rate))
+    rates = []
+    for key in ("transition_rate_m_s2", "deceleration_rate_m_s2"):
+        rate = doc.get(key)
+        if rate is not None and not (_finite(rate) and 0 < rate <= 100):
+            raise fail("E702", f"`{key}` = {rate!r} is not a rate in (0, 100] m/s per s")
+        rates.append(None if rate is None else float(rate))
+    if rates[1] is not None and rates[0] is None:
+        raise fail("E702", "`deceleration_rate_m_s2` needs `transition_rate_m_s2`")
+    return ParamFamily(where, str(doc["topology"]), want_hash, table.names, knots, extra, *rates)
 
 
 def write_family(path: str | os.PathLike, topo: Topology, knots: list[Knot], extra: dict | None = None,
-                 transition_rate: float | None = None) -> Path:
-    """Write a speed family atomically (knots in ascending speed; `transition_rate` in m/s per s, or None)."""
+                 transition_rate: float | None = None, deceleration_rate: float | None = None) -> Path:
+    """Write a speed family atomically (knots in ascending speed; the rates in m/s per s, or None)."""
     table = _table(topo)
     speeds = [k.speed for k in knots]
     if not knots or any(s is None for s in speeds) or sorted(set(speeds)) != speeds:
@@ -425,4 +430,6 @@ def write_family(path: str | os.PathLike, topo: Topology, knots: list[Knot], ext
            "extra": dict(extra or {})}
     if transition_rate is not None:
         doc["transition_rate_m_s2"] = float(transition_rate)
+    if deceleration_rate is not None:
+        doc["deceleration_rate_m_s2"] = float(deceleration_rate)
     return write_json_atomic(path, doc)
