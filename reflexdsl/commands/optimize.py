@@ -76,7 +76,7 @@ def register(subparsers) -> None:
                         "(e.g. 0.8@0,1.2@4~1,0.8@7~1, repeatable; the parameters follow the target)")
     p.add_argument("--transition-rate", type=float, metavar="R",
                    help="with --family: the family's parameters follow a changing target at most R m/s per s "
-                        "(written into --out; default: the --init family's, else at once)")
+                        "(written into --out; default: the --init family's rates, else at once)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint beside --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out parameter file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (for logs)")
@@ -149,15 +149,17 @@ def _family_settings(args):
         except ValueError as exc:
             raise UserError(f"--family-schedule {text}: {exc}") from None
         schedules.append(schedule.text())
-    rate = args.transition_rate
-    if rate is None and args.init:
+    rate, down = args.transition_rate, None
+    if rate is None and args.init:  # the --init family's rates
         import reflexdsl
         from reflexdsl.lang.tools.paramfile import read_family
 
-        rate = read_family(args.init, reflexdsl.load(args.topology)).transition_rate
+        start = read_family(args.init, reflexdsl.load(args.topology))
+        rate, down = start.transition_rate, start.deceleration_rate
     if rate is not None:
         options.check("--transition-rate", rate, options.real(0, 100, lo_open=True))
-    return FamilySettings(knots=knots, free=free, speeds=speeds, schedules=tuple(schedules), transition_rate=rate)
+    return FamilySettings(knots=knots, free=free, speeds=speeds, schedules=tuple(schedules), transition_rate=rate,
+                          deceleration_rate=down)
 
 
 def run(args) -> int:

@@ -74,6 +74,7 @@ class FamilySettings:
     speeds: tuple[float, ...]
     schedules: tuple[str, ...] = ()
     transition_rate: float | None = None  # m/s per s: how fast the parameters follow a changing target
+    deceleration_rate: float | None = None  # m/s per s for a falling target (None: transition_rate)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -270,9 +271,10 @@ class EpisodeJob:
 class _Family:
     """A candidate's knots as a ParamFamily-like object (what envs.speed.SpeedFollower needs)."""
 
-    def __init__(self, knots: tuple[float, ...], parts, transition_rate: float | None = None):
+    def __init__(self, knots: tuple[float, ...], parts, transition_rate: float | None = None,
+                 deceleration_rate: float | None = None):
         self.knots, self.parts, self.varies = knots, parts, len(knots) > 1
-        self.transition_rate = transition_rate
+        self.transition_rate, self.deceleration_rate = transition_rate, deceleration_rate
 
     def _bracket(self, speed: float):
         knots = self.knots
@@ -299,7 +301,7 @@ def family_jobs(space: SearchSpace, settings: EpisodeSettings, x: np.ndarray) ->
     from reflexdsl.envs.speed import SpeedFollower, SpeedSchedule
 
     fam = settings.family
-    family = _Family(tuple(space.knots), space.split_family(x), fam.transition_rate)
+    family = _Family(tuple(space.knots), space.split_family(x), fam.transition_rate, fam.deceleration_rate)
     jobs = []
     for speed in fam.speeds:
         offsets, height = family.start(speed)

@@ -331,4 +331,5 @@ def _write_family_result(config, topo, space: SearchSpace, state: dict, validate
              for speed, (params, offsets, height) in zip(space.knots, space.split_family(state["best_x"]),
                                                          strict=True)]
     write_family(config.out, topo, knots, {"optimization": _optimization_record(config, state, validated, best)},
-                 transition_rate=config.settings.family.transition_rate)
+                 transition_rate=config.settings.family.transition_rate,
+                 deceleration_rate=config.settings.family.deceleration_rate)
