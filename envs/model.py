@@ -248,7 +248,18 @@ class Body:
         key = self.model.key(source.keyframe).id
         qpos, qvel = self.model.key_qpos[key].copy(), self.model.key_qvel[key]
         act = self.model.key_act[key][:self.n_muscles].copy() if self.model.na else np.zeros(self.n_muscles)
-        return qpos[self.qpos_index].copy(), qvel[self.qvel_index].copy(), act, qpos
+        if source.state_file is None:
+            return qpos[self.qpos_index].copy(), qvel[self.qvel_index].copy(), act, qpos
+        state = self._state_file()[source.state_key]
+        q = np.array([state["values"][c] for c in self.coordinates])
+        qd = np.array([state["velocities"][c] for c in self.coordinates])
+        act = np.array([state["activations"][n] for n in self.muscle_names])
+        return q, qd, act, qpos
+
+    def _state_file(self) -> dict:
+        if not hasattr(self, "_states"):
+            self._states = json.loads((self.folder / self.description.initial_state.state_file).read_text())
+        return self._states
 
     def place(self, model: mujoco.MjModel, data: mujoco.MjData, q: np.ndarray, qd: np.ndarray,
               keyframe_qpos: np.ndarray | None) -> None:

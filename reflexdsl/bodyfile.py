@@ -108,17 +108,25 @@ class Limits(_Strict):
 class InitialStateSource(_Strict):
     """Where an episode starts, with the right leg (the first of `legs`) in stance; noise and offsets go on top.
 
-    Either `figures_key`: an object of the muscle-sensor figures file with `values` and `velocities` per
-    coordinate and `activations` per muscle; or `keyframe`: a keyframe of the MJCF (qpos, qvel, act).
+    `figures_key`: an object of the muscle-sensor figures file with `values` and `velocities` per coordinate and
+    `activations` per muscle; or `keyframe`: a keyframe of the MJCF (qpos, qvel, act); or `state_file` (a JSON
+    file beside the description, with `state_key` naming an object like the figures' one) on top of a `keyframe`
+    for the joints it does not name, e.g. a state recorded from the body's own walk.
     """
 
     figures_key: str | None = None
     keyframe: str | None = None
+    state_file: str | None = None
+    state_key: str | None = None
 
     @model_validator(mode="after")
     def _one_source(self):
         if (self.figures_key is None) == (self.keyframe is None):
             raise ValueError("initial_state needs exactly one of figures_key and keyframe")
+        if (self.state_file is None) != (self.state_key is None):
+            raise ValueError("initial_state.state_file and state_key go together")
+        if self.state_file is not None and self.keyframe is None:
+            raise ValueError("initial_state.state_file needs a keyframe for the joints it does not name")
         return self
 
 

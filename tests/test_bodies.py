@@ -179,3 +179,49 @@ def test_the_body_command(capsys, fails):
     fails(["body", "show", "H0919"], 2, "unknown body 'H0919'", "known bodies: H0918, myolegs22")
     fails(["body", "show"], 2, "needs a body")
     fails(["body", "frobnicate"], 2, "invalid choice")
+
+
+def test_gymnasium_makes_the_second_body_from_any_directory(tmp_path, monkeypatch):
+    """reflexdsl/Myolegs22Residual-v0: the body's shipped topology and parameter file, found from anywhere."""
+    import gymnasium as gym
+
+    import reflexdsl.envs  # noqa: F401  (registers the ids)
+
+    monkeypatch.chdir(tmp_path)
+    env = gym.make("reflexdsl/Myolegs22Residual-v0", duration_s=0.5)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (141,) and env.action_space.shape == (4,)
+    for _ in range(20):
+        obs, reward, terminated, truncated, info = env.step(np.zeros(4))
+    assert truncated and not terminated and info["speed"] > 0.5  # it walks the 0.5 s
+    assert env.unwrapped.body.name == "myolegs22"
+
+
+def test_a_start_from_a_state_file_on_top_of_a_keyframe(tmp_path):
+    """initial_state.state_file: the coordinates, velocities and activations it names, the keyframe for the rest."""
+    import json
+
+    from reflexdsl.envs.model import load_body
+    from reflexdsl.envs.walker import InitialState, Walker
+
+    source = registered_bodies()["myolegs22"]
+    desc = load_body_description(source)
+    state = {"values": {c: 0.0 for c in desc.coordinates()}, "velocities": {c: 0.0 for c in desc.coordinates()},
+             "activations": {m: 0.02 for m in desc.muscle_names()}}
+    state["values"]["hip_flexion_r"], state["velocities"]["knee_angle_l"] = 0.3, -1.5
+    (tmp_path / "state.json").write_text(json.dumps({"mid_stance": state}))
+    text = source.read_text().replace('keyframe = "walk_right"',
+                                      'keyframe = "walk_right"\nstate_file = "state.json"\nstate_key = "mid_stance"')
+    (tmp_path / "mine.body.toml").write_text(text)
+    body = load_body(tmp_path / "mine.body.toml")
+    q, qd, act, keyframe = body.initial_state()
+    assert q[body.coordinates.index("hip_flexion_r")] == 0.3 and qd[body.coordinates.index("knee_angle_l")] == -1.5
+    assert (act == 0.02).all() and keyframe is not None
+    walker = Walker(None, model=body)
+    walker.reset(InitialState(), 1.0)
+    d = walker.data
+    assert d.qpos[body.qpos_index[body.coordinates.index("hip_flexion_r")]] == 0.3
+    assert d.qvel[body.qvel_index[body.coordinates.index("pelvis_tx")]] == 1.0  # the target speed
+    (tmp_path / "bad.body.toml").write_text(text.replace('state_key = "mid_stance"', ""))
+    with pytest.raises(UserError, match="state_file and state_key go together"):
+        read_body_file(tmp_path / "bad.body.toml")
