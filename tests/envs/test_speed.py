@@ -108,6 +108,14 @@ def test_a_per_speed_file_is_a_family_of_one_knot(make_env, tmp_path):
     assert (env.kernel.params == one.knots[0].values).all()
 
 
+def test_the_shipped_family_follows_a_step_at_its_rates(make_env):
+    env = make_env(params=FAMILY, target_speed="0.8@0,1.2@0.1", duration_s=0.5)
+    assert env.family.transition_rate == 0.2 and env.family.deceleration_rate == 0.15
+    _roll(env, 20)  # to 0.5 s: the controller at 0.8 + 0.2 m/s per s x 0.4 s (one control step ahead)
+    assert env.follower.speed == pytest.approx(0.8 + 0.2 * 0.4, abs=0.002)
+    np.testing.assert_allclose(env.kernel.params, env.family.vector(env.follower.speed), rtol=0, atol=0)
+
+
 def test_the_family_interpolates_between_its_knots_and_holds_outside():
     import reflexdsl
     from reflexdsl.lang.tools.paramfile import read_family
@@ -127,8 +135,18 @@ def test_the_family_interpolates_between_its_knots_and_holds_outside():
                                + files["1.2"].extra["pelvis_height_offset"]) / 2)
 
 
-def test_the_parameters_and_the_reward_follow_the_schedule(make_env):
-    env = make_env(params=FAMILY, target_speed="0.8@0,1.2@0.1~0.2", duration_s=0.5, record=True)
+def _without_rates(tmp_path):
+    """The shipped family without its transition rates: the parameters follow the target at once."""
+    doc = json.loads(FAMILY.read_text())
+    doc.pop("transition_rate_m_s2", None)
+    doc.pop("deceleration_rate_m_s2", None)
+    path = tmp_path / "instant.speeds.params.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_the_parameters_and_the_reward_follow_the_schedule(make_env, tmp_path):
+    env = make_env(params=_without_rates(tmp_path), target_speed="0.8@0,1.2@0.1~0.2", duration_s=0.5, record=True)
     _roll(env, 20)
     knot = env.family.knots[-1]
     assert (env.kernel.params == knot.values).all()  # at 1.2 m/s from 0.3 s: the 1.2 knot
