@@ -42,7 +42,8 @@ def main() -> int:
         if not path.is_file():
             raise SystemExit(f"no such file: {path}")
         steps, values = read_column(path, args.column)
-        label = path.name.split(".")[0].removeprefix("residual12_")
+        # a run folder's own eval.csv is labelled by its folder
+        label = path.parent.name if path.name == "eval.csv" else path.name.split(".")[0].removeprefix("residual12_")
         ax.plot([s / 1000 for s in steps], values, marker="o", markersize=3, label=label)
     if args.hline is not None:
         ax.axhline(args.hline, color="black", linewidth=1, linestyle="--", label=f"{args.hline:g}")
