@@ -315,3 +315,15 @@ def test_a_family_file_carries_its_transition_rate(tmp_path):
     (tmp_path / "r.speeds.params.json").write_text(json.dumps(doc))
     with pytest.raises(reflexdsl.ReflexError, match="not a rate"):
         read_family(tmp_path / "r.speeds.params.json", topo)
+
+
+def test_evaluate_runs_a_policy_on_the_family_at_a_speed_inside_its_knots(capsys, tmp_path):
+    policy = REPO / "policies" / "residual_h0918_rs2_speed1.0"
+    out = tmp_path / "e.json"
+    code = main(["evaluate", str(policy), "--params", str(FAMILY), "--speed", "0.9", "--episodes", "1",
+                 "--duration", "0.5", "--json", str(out)])
+    assert code == 0, capsys.readouterr().err
+    assert json.loads(out.read_text())["summary"]
+    assert main(["evaluate", str(policy), "--params", str(FAMILY), "--speed", "1.3", "--episodes", "1",
+                 "--duration", "0.5"]) == 2
+    assert "outside the knots" in capsys.readouterr().err
