@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import io
 import json
 import math
 import os
 import shutil
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -551,3 +554,20 @@ def test_optimize_with_an_unreachable_ray_cluster_says_so_within_seconds(tmp_pat
     code, _, err = run_cli(argv + (["--ray-address", address] if address else []))
     assert code == 2 and words in err and time.perf_counter() - t0 < 20, err
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="needs Ray (pip install '.[ray]')")
+@pytest.mark.parametrize("command", ["optimize", "protocol"])
+def test_ray_that_cannot_start_here_is_a_message(tmp_path, command):
+    """A local Ray that cannot make its temporary folder (RAY_TMPDIR under /proc) raised from inside ray.init."""
+    toml = tmp_path / "p.toml"
+    toml.write_text(f'name = "r"\nduration_s = 1.0\n[[controllers]]\nlabel = "c"\nmethod = "cmaes"\nspeed = 1.2\n'
+                    f'params = "{PARAMS}"\n[[conditions]]\nname = "nominal"\n')
+    argv = {"optimize": ["optimize", RS2, "--speed", "1.2", "--generations", "1", "--popsize", "4", "--episode", "1.5",
+                         "--initial-states", "1", "--workers", "1", "--out", str(tmp_path / "x.params.json")],
+            "protocol": ["protocol", str(toml), "--out", str(tmp_path / "out"), "--workers", "1", "--no-render",
+                         "--no-progress"]}[command]
+    env = {**os.environ, "RAY_TMPDIR": "/proc/reflexdsl-ray", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    done = subprocess.run([sys.executable, "-m", "reflexdsl", *argv, "--backend", "ray"], capture_output=True,
+                          text=True, env=env, timeout=180)
+    assert done.returncode == 1 and "Ray did not start" in done.stderr and "Traceback" not in done.stderr, done.stderr

@@ -74,8 +74,13 @@ class RayBackend:
             raise UserError("the ray backend needs Ray", hint="pip install '.[ray]'", exit_code=2) from exc
         self.ray = ray
         if not ray.is_initialized():
-            ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
-                     log_to_driver=False, configure_logging=False)
+            try:
+                ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                         log_to_driver=False, configure_logging=False)
+            except Exception as exc:  # Ray's own start-up failures (a temp folder it cannot make, ...): a message
+                reason = str(exc).splitlines()[0][:300] if str(exc) else ""
+                raise UserError(f"Ray did not start: {type(exc).__name__}: {reason}", exit_code=1,
+                                hint="use --backend local, or check the cluster (`ray status`)") from None
         remote = ray.remote(num_cpus=1)(Evaluator)
         self.actors = [remote.remote(topology_text, topology_name, settings, names) for _ in range(workers)]
         self.workers = workers

@@ -46,7 +46,7 @@ def test_damage_is_detected(tmp_path, damage, message):
 
 
 def test_missing_file(tmp_path):
-    with pytest.raises(CheckpointError, match="cannot read checkpoint"):
+    with pytest.raises(CheckpointError, match="checkpoint .*nope.ckpt: no such file"):
         load_checkpoint(tmp_path / "nope.ckpt")
 
 
