@@ -45,6 +45,14 @@ class Policy:
         return self.spec.mode
 
     @property
+    def observation(self) -> str:
+        """The walker's observation layout the policy acts on (envs/observation.py LAYOUTS): its training env's
+        `observation` ("standard" when it names none, as every policy trained before the layouts)."""
+        from reflexdsl.envs.observation import STANDARD
+
+        return self.spec.env_kwargs.get("observation", STANDARD) if self.mode != "gym" else STANDARD
+
+    @property
     def config(self) -> dict[str, Any]:
         """How to rebuild the env: mode, topology, params, speed, env_id, env_kwargs (and the step)."""
         return {**self.spec.to_dict(), "step": self.step}

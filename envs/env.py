@@ -25,11 +25,11 @@ from reflexdsl.resources import DEFAULT_TOPOLOGY, TOPOLOGIES
 
 from .gait_phase import GaitThresholds
 from .model import Body, body_of
-from .observation import ObservationLayout
+from .observation import STANDARD, ObservationLayout, check_layout
 from .randomization import Randomization
 from .recorder import Recorder
 from .reward import TERMS, RewardWeights, reward_terms
-from .speed import SpeedFollower, SpeedSchedule
+from .speed import SpeedDraw, SpeedFollower, SpeedSchedule, check_speed_changes, check_speed_range
 from .walker import InitialState, Push, Walker
 
 MODES = ("reflex", "residual", "direct")
@@ -173,7 +173,8 @@ ARGUMENT_CHECKS = {
     "record": _flag, "render_mode": _render_mode, "render_size": _render_size,
     "init_offsets": _mapping(_real(-math.pi, math.pi), "radians in [-pi, pi]"),
     "pelvis_height_offset": _real(-0.5, 0.5, optional=True), "swap_legs": _flag, "randomize": _randomize,
-    "body": _body,
+    "body": _body, "observation": check_layout, "speed_range": check_speed_range,
+    "speed_changes": check_speed_changes,
 }
 
 
@@ -246,10 +247,36 @@ def episode_start(extra: dict, position_noise: float, velocity_noise: float,
     return init
 
 
+def speed_draw_of(speed_range, speed_changes, duration_s: float, schedule: SpeedSchedule, family) -> SpeedDraw | None:
+    """The per-episode target draw of `speed_range` and `speed_changes` (envs/speed.py `SpeedDraw`; None without a
+    range); ValueError for a bad value, a range outside a speed family's knots, or a target given as a schedule
+    (the draw replaces it at every reset)."""
+    draw = SpeedDraw.of(speed_range, speed_changes, duration_s)
+    if draw is not None:
+        if not schedule.is_constant:
+            raise ValueError("speed_range draws the target at every reset: give target_speed as a number, not a "
+                             "speed profile (speed_changes draws changes of the target)")
+        draw.check_family(family)
+    return draw
+
+
+def drawn_start(family, schedule: SpeedSchedule, nominal: np.ndarray, position_noise: float, velocity_noise: float,
+                init_offsets: dict[str, float] | None, pelvis_height_offset: float | None,
+                swap_legs: bool) -> tuple[np.ndarray, InitialState]:
+    """(kernel parameters, initial state) of an episode whose target `schedule` was drawn: the parameter file's
+    at its starting speed (a family's interpolated there; `nominal` without a file), as an env built with that
+    target starts."""
+    speed = schedule.initial
+    params = family.vector(speed) if family is not None else nominal
+    extra = family.extra_at(speed) if family is not None else {}
+    return params, episode_start(extra, position_noise, velocity_noise, init_offsets, pelvis_height_offset, swap_legs)
+
+
 def draw_episode(rng: np.random.Generator, init: InitialState, random_swap: bool,
                  randomization: Randomization | None, base_strength: np.ndarray, muscles: tuple[str, ...]):
     """The draws of a reset, in their fixed order (the stance leg, then the scenario; the walker's reset draws
-    the noise after them): (initial state, None or (strength, extra pushes, the info's "scenario"))."""
+    the noise after them; a `speed_range` env draws its target before them all, `SpeedDraw.draw`): (initial
+    state, None or (strength, extra pushes, the info's "scenario"))."""
     if random_swap:
         init = InitialState(init.offsets, init.pelvis_height_offset, init.position_noise, init.velocity_noise,
                             swap_legs=bool(rng.random() < 0.5))
@@ -295,12 +322,16 @@ def direct_input(action: np.ndarray) -> np.ndarray:
 
 
 def observe(out: np.ndarray, h, qpos: np.ndarray, qvel: np.ndarray, xipos: np.ndarray, act: np.ndarray,
-            length: np.ndarray, velocity: np.ndarray, force: np.ndarray, excitation: np.ndarray) -> None:
-    """Fill `out` with the observation (`h.observation`, envs/observation.py) of one walker, out (dim,) from
-    its MjData's qpos, qvel, xipos (bodies, 3) and act (muscles,) and its sensors and excitations (muscles,) each,
-    or of a batch, every argument with a leading axis of one row per env. Copies and exact elementwise arithmetic,
-    and the trunk's quaternion by `math` row by row, so a batch row is one walker's observation bit for bit."""
-    o, b = out, h.observation.blocks
+            length: np.ndarray, velocity: np.ndarray, force: np.ndarray, excitation: np.ndarray,
+            layout: ObservationLayout | None = None, speeds=None) -> None:
+    """Fill `out` with the observation (`layout`, default `h.observation`, envs/observation.py) of one walker, out
+    (dim,) from its MjData's qpos, qvel, xipos (bodies, 3) and act (muscles,) and its sensors and excitations
+    (muscles,) each, or of a batch, every argument with a leading axis of one row per env. A layout with the
+    speed blocks takes `speeds` = (target v*, COM forward speed, controller speed), numbers or one per env.
+    Copies and exact elementwise arithmetic, and the trunk's quaternion by `math` row by row, so a batch row is
+    one walker's observation bit for bit."""
+    layout = h.observation if layout is None else layout
+    o, b = out, layout.blocks
     o[..., b["fiber_length"]] = length
     o[..., b["fiber_velocity"]] = velocity
     o[..., b["muscle_force"]] = force
@@ -327,6 +358,11 @@ def observe(out: np.ndarray, h, qpos: np.ndarray, qvel: np.ndarray, xipos: np.nd
     o[..., h.forward_position_index] = 0.0  # forward position removed, as in the reference gym
     o[..., b["dof_velocity"]] = qvel[..., h.qvel_index]
     o[..., b["activation"]] = act
+    if layout.has_speed:
+        target, com_speed, controller = speeds
+        o[..., b["target_speed"].start] = target
+        o[..., b["speed_error"].start] = np.subtract(target, com_speed)
+        o[..., b["controller_speed"].start] = controller
 
 
 def walker_reward_terms(weights: RewardWeights, h, data, comv: np.ndarray, contact_load: float,
@@ -365,14 +401,17 @@ class WalkEnv(gym.Env):
                  weakness: dict[str, float] | None = None, record: bool = False,
                  render_mode: str | None = None, render_size: tuple[int, int] = (640, 480),
                  init_offsets: dict[str, float] | None = None, pelvis_height_offset: float | None = None,
-                 swap_legs: bool = False, randomize: dict | None = None, body: str | Path | Body | None = None):
+                 swap_legs: bool = False, randomize: dict | None = None, body: str | Path | Body | None = None,
+                 observation: str = STANDARD, speed_range: tuple[float, float] | None = None,
+                 speed_changes: dict | None = None):
         check_mode(mode)
         check_env_arguments(dict(
             duration_s=duration_s, control_dt=control_dt, frame_skip=frame_skip, residual=residual, reward=reward,
             position_noise=position_noise, velocity_noise=velocity_noise, random_swap=random_swap, pushes=pushes,
             weakness=weakness, record=record, render_mode=render_mode, render_size=render_size,
             init_offsets=init_offsets, pelvis_height_offset=pelvis_height_offset, swap_legs=swap_legs,
-            randomize=randomize, body=body))
+            randomize=randomize, body=body, observation=observation, speed_range=speed_range,
+            speed_changes=speed_changes))
         self.speed_schedule = target_schedule(target_speed)
         self.mode = mode
         self.target_speed = float(self.speed_schedule.initial)  # at the reset; speed_schedule.at(t) after
@@ -383,6 +422,10 @@ class WalkEnv(gym.Env):
         topology, params = default_controller(body, topology, params)
         self.kernel, self.family = load_controller(topology, params, residual, control_dt, self.target_speed)
         check_schedule(self.speed_schedule, self.family, self.duration_s)
+        # training over random targets: each reset draws the episode's target (and its start) first
+        self.speed_draw = speed_draw_of(speed_range, speed_changes, self.duration_s, self.speed_schedule, self.family)
+        self._start_arguments = (position_noise, velocity_noise, init_offsets, pelvis_height_offset, swap_legs)
+        self._nominal_params = self.kernel.params.copy() if self.speed_draw is not None else None
         extra = self.family.extra_at(self.target_speed) if self.family is not None else {}
         self.follower = SpeedFollower(self.speed_schedule, self.family)
         self._start_params = self.kernel.params.copy() if self.follower.active else None
@@ -402,7 +445,7 @@ class WalkEnv(gym.Env):
         self.residual_names = residual_names_of(mode, self.kernel)
         self.action_space = action_space_of(mode, self.residual_names, self.body.n_muscles)
         self.action_dim = reward_action_dim(self.action_space, self.body.n_muscles)
-        self.observation_layout = self.body.observation
+        self.observation_layout = self.body.observation.with_kind(observation)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(self.observation_layout.dim,),
                                                 dtype=np.float64)
         self.recorder = Recorder(self.body, self.residual_names) if record else None
@@ -418,7 +461,10 @@ class WalkEnv(gym.Env):
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        init, drawn = draw_episode(self.np_random, self.init, self.random_swap, self.randomization, self._base_strength,
+        start = self.init
+        if self.speed_draw is not None:
+            start = self._start_drawn_target(self.speed_draw.draw(self.np_random))
+        init, drawn = draw_episode(self.np_random, start, self.random_swap, self.randomization, self._base_strength,
                                    self.body.muscle_names)
         scenario = None
         if drawn is not None:
@@ -437,7 +483,20 @@ class WalkEnv(gym.Env):
         info = self._info({}, com, comv)
         if scenario is not None:
             info["scenario"] = scenario
-        return self._observation(), info
+        if self.speed_draw is not None:
+            info["speed_profile"] = self.speed_schedule.text()
+        return self._observation(comv), info
+
+    def _start_drawn_target(self, schedule: SpeedSchedule) -> InitialState:
+        """This episode's target: the schedule, its follower, and the parameters and initial state at its start."""
+        self.speed_schedule = schedule
+        self.target_speed = float(schedule.initial)
+        self.follower = SpeedFollower(schedule, self.family)
+        params, init = drawn_start(self.family, schedule, self._nominal_params, *self._start_arguments)
+        self._start_params = params if self.follower.active else None
+        self.kernel.params = params
+        self.param_extra = self.family.extra_at(self.target_speed) if self.family is not None else {}
+        return init
 
     def step(self, action):
         walker = self.walker
@@ -471,7 +530,7 @@ class WalkEnv(gym.Env):
             obs = self._obs.copy()  # the last good observation
             terms = {t: 0.0 for t in TERMS}
         else:
-            obs = self._observation()
+            obs = self._observation(comv)
             terms = self._reward_terms(prev_excitation, comv)
         reward = float(sum(terms.values()))
         info = self._info(terms, com, comv)
@@ -504,11 +563,15 @@ class WalkEnv(gym.Env):
         w = self.walker
         return step_info(terms, com, comv, w.time, self._distance_start, w.phase[0])
 
-    def _observation(self) -> np.ndarray:
+    def _observation(self, comv: np.ndarray) -> np.ndarray:
         w = self.walker
         d, s = w.data, w.sensors
+        speeds = None
+        if self.observation_layout.has_speed:
+            target = self.current_target()
+            speeds = (target, float(comv[0]), self.follower.speed if self.follower.active else target)
         observe(self._obs, w.h, d.qpos, d.qvel, d.xipos, d.act[:w.h.n_muscles], s["length"][0], s["velocity"][0],
-                s["force"][0], w.excitation)
+                s["force"][0], w.excitation, self.observation_layout, speeds)
         return self._obs.copy()
 
     # ------------------------------------------------------------------ extras

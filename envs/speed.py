@@ -168,6 +168,124 @@ def schedule_problem(changes) -> str | None:
     return None
 
 
+# A training env's target drawn per episode (`speed_range`, `speed_changes`; docs/ENV.md, "Random targets")
+CHANGE_DEFAULTS = {"probability": 0.5, "count": 2, "ramp_probability": 0.5, "ramp_s": (0.5, 3.0)}
+MAX_CHANGES = 20
+MIN_SEGMENT_S = 0.5  # the mean time between drawn changes
+_SPEED_DIGITS, _TIME_DIGITS = 4, 3  # drawn speeds and times are rounded (the schedule's text() then is exact)
+
+
+def _finite(v) -> bool:
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # an integer beyond any float
+        return False
+
+
+def _pair(name: str, value, lo: float, hi: float, unit: str, lo_open: bool = False) -> tuple[float, float]:
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise ValueError(f"{name} must be [low, high] in {unit}, got {value!r}")
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not _finite(v):
+            raise ValueError(f"{name} must be [low, high], two finite numbers of {unit}, got {value!r}")
+    low, high = float(value[0]), float(value[1])
+    if not ((lo < low) if lo_open else (lo <= low)) or not low <= high <= hi:
+        bound = f"{lo:g} {'<' if lo_open else '<='} low <= high" + (f" <= {hi:g}" if math.isfinite(hi) else "")
+        raise ValueError(f"{name} must be [low, high] with {bound} {unit}, got {value!r}")
+    return low, high
+
+
+def check_speed_range(name: str, value) -> None:
+    """ValueError unless `value` is None or [low, high] m/s inside (0, MAX_SPEED_M_S]."""
+    if value is not None:
+        _pair(name, value, 0.0, MAX_SPEED_M_S, "m/s", lo_open=True)
+
+
+def check_speed_changes(name: str, value) -> None:
+    """ValueError unless `value` is None or a mapping of CHANGE_DEFAULTS' keys with values in their ranges."""
+    if value is None:
+        return
+    if not isinstance(value, dict):
+        raise ValueError(f"{name} must be an object with keys {', '.join(CHANGE_DEFAULTS)}, got {value!r}")
+    for key, item in value.items():
+        if key not in CHANGE_DEFAULTS:
+            raise ValueError(f"{name}: unknown key {key!r} (known: {', '.join(CHANGE_DEFAULTS)})")
+        where = f"{name}[{key!r}]"
+        if key == "count":
+            if isinstance(item, bool) or not isinstance(item, int) or not 1 <= item <= MAX_CHANGES:
+                raise ValueError(f"{where} must be a whole number in [1, {MAX_CHANGES}], got {item!r}")
+        elif key == "ramp_s":
+            _pair(where, item, 0.0, math.inf, "s")
+        elif isinstance(item, bool) or not isinstance(item, int | float) or not 0 <= item <= 1:
+            raise ValueError(f"{where} must be a probability in [0, 1], got {item!r}")
+
+
+@dataclass(frozen=True)
+class SpeedDraw:
+    """Each episode's target, drawn at its reset: a starting speed uniform in [low, high] (m/s); with
+    `changes`, with probability `probability` a schedule of `count` changes instead, change k (1..count) starting
+    at k·L ± L/5 (L = duration / (count + 1), uniform), to a speed uniform in [low, high], a ramp with
+    probability `ramp_probability` (its length uniform in `ramp_s`), else a step. Speeds are rounded to 1e-4 m/s
+    and times to 1 ms."""
+
+    low: float
+    high: float
+    duration_s: float
+    changes: dict | None = None  # CHANGE_DEFAULTS filled in; None: a constant target per episode
+
+    @classmethod
+    def of(cls, speed_range, speed_changes, duration_s: float) -> SpeedDraw | None:
+        """The draw of an env's `speed_range` and `speed_changes` (None without a range); ValueError for a bad
+        value, changes without a range, or ramps that do not fit between the changes of a `duration_s` episode."""
+        check_speed_range("speed_range", speed_range)
+        check_speed_changes("speed_changes", speed_changes)
+        if speed_range is None:
+            if speed_changes is not None:
+                raise ValueError("speed_changes draws changes of the target within speed_range: give speed_range too")
+            return None
+        changes = None
+        if speed_changes is not None:
+            changes = {**CHANGE_DEFAULTS, **speed_changes}
+            changes["ramp_s"] = tuple(float(v) for v in changes["ramp_s"])
+            segment = duration_s / (changes["count"] + 1)
+            if segment < MIN_SEGMENT_S:
+                raise ValueError(f"speed_changes: {changes['count']} changes do not fit a {duration_s:g}-s episode "
+                                 f"(at least {MIN_SEGMENT_S:g} s between changes)")
+            if changes["ramp_probability"] > 0 and changes["ramp_s"][1] > segment / 2:
+                raise ValueError(f"speed_changes: ramps up to {changes['ramp_s'][1]:g} s do not fit "
+                                 f"{changes['count']} changes in a {duration_s:g}-s episode (at most "
+                                 f"{segment / 2:g} s: half the {segment:g} s between changes)")
+        return cls(float(speed_range[0]), float(speed_range[1]), float(duration_s), changes)
+
+    def check_family(self, family) -> None:
+        """ValueError for a range outside the knots of a speed family of several knots."""
+        if family is not None and family.varies:
+            lo, hi = family.speed_range
+            if self.low < lo - 1e-12 or self.high > hi + 1e-12:
+                raise ValueError(f"speed_range [{self.low:g}, {self.high:g}] m/s lies outside the knots of the speed "
+                                 f"family {family.path} [{lo:g}, {hi:g}] m/s")
+
+    def _speed(self, rng) -> float:
+        value = round(self.low + (self.high - self.low) * float(rng.random()), _SPEED_DIGITS)
+        return min(max(value, self.low), self.high)
+
+    def draw(self, rng) -> SpeedSchedule:
+        """One episode's target from `rng` (a numpy Generator): the start speed, then (with changes) one coin and
+        four numbers per change, always in that order."""
+        start = self._speed(rng)
+        c = self.changes
+        if c is None or not float(rng.random()) < c["probability"]:
+            return SpeedSchedule.constant(start)
+        segment = self.duration_s / (c["count"] + 1)
+        changes = [SpeedChange(0.0, start)]
+        for k in range(1, c["count"] + 1):
+            at = round(k * segment + (float(rng.random()) - 0.5) * 2 * segment / 5, _TIME_DIGITS)
+            ramp = c["ramp_s"][0] + (c["ramp_s"][1] - c["ramp_s"][0]) * float(rng.random())
+            is_ramp = float(rng.random()) < c["ramp_probability"]
+            changes.append(SpeedChange(at, self._speed(rng), round(ramp, _TIME_DIGITS) if is_ramp else 0.0))
+        return SpeedSchedule(tuple(changes))
+
+
 class SpeedFollower:
     """Puts a walker's controller on the parameters of its speed family at the current target speed.
 

@@ -31,6 +31,7 @@ step's other info rows stay the ended episode's (the reset's info is not merged 
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -54,24 +55,28 @@ from .env import (
     default_controller,
     direct_input,
     draw_episode,
+    drawn_start,
     episode_start,
     observe,
     residual_names_of,
     reward_action_dim,
+    speed_draw_of,
     target_schedule,
 )
 from .gait_phase import GaitThresholds
 from .model import Body, body_of
+from .observation import STANDARD
 from .randomization import Randomization
 from .recorder import Recorder
 from .reward import TERMS, RewardWeights, terms_from_sums
-from .speed import SpeedFollower, SpeedSchedule
+from .speed import SpeedDraw, SpeedFollower, SpeedSchedule
 from .walker import InitialState, Push, strength_of
 
 # what one env of the vector env may set for itself (per_env, configure); the rest is shared
 ENV_SETTINGS = ("params", "target_speed", "duration_s", "reward", "position_noise", "velocity_noise", "random_swap",
-                "swap_legs", "pushes", "weakness", "init_offsets", "pelvis_height_offset", "randomize")
-SHARED_SETTINGS = ("topology", "control_dt", "frame_skip", "residual", "record", "body")
+                "swap_legs", "pushes", "weakness", "init_offsets", "pelvis_height_offset", "randomize", "speed_range",
+                "speed_changes")
+SHARED_SETTINGS = ("topology", "control_dt", "frame_skip", "residual", "record", "body", "observation")
 _DEFAULTS = {name: p.default for name, p in inspect.signature(WalkEnv.__init__).parameters.items()
              if name in ENV_SETTINGS}
 AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED, AutoresetMode.SAME_STEP)
@@ -95,6 +100,7 @@ class _EnvSettings:
     pushes: list[Push]
     schedule: SpeedSchedule | None = None  # the target over the episode (target_speed: its start)
     family: Any = None  # the parameter file as a ParamFamily (None: the nominal)
+    draw: SpeedDraw | None = None  # speed_range: the target drawn at every reset
 
     @property
     def scheduled(self) -> bool:
@@ -109,7 +115,7 @@ class WalkVectorEnv(VectorEnv):
                  residual: list[str] | None = None, record: bool = False,
                  per_env: Sequence[Mapping[str, Any] | None] | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                 body: str | Path | Body | None = None, **settings):
+                 body: str | Path | Body | None = None, observation: str = STANDARD, **settings):
         import reflexdsl
 
         check_mode(mode)
@@ -117,7 +123,7 @@ class WalkVectorEnv(VectorEnv):
         self.autoreset_mode = _autoreset_mode(autoreset_mode)
         self.metadata = {"autoreset_mode": self.autoreset_mode}
         check_env_arguments(dict(control_dt=control_dt, frame_skip=frame_skip, residual=residual, record=record,
-                                 body=body))
+                                 body=body, observation=observation))
         _check_setting_names(settings, "")
         overrides = [dict(o or {}) for o in per_env] if per_env is not None else [{} for _ in range(n)]
         for e, o in enumerate(overrides):
@@ -141,9 +147,10 @@ class WalkVectorEnv(VectorEnv):
         self._param_files: dict[str, Any] = {}
         self._envs = [self._resolve({**self._shared, **o}, f"per_env[{e}]: " if o else "") for e, o in
                       enumerate(overrides)]
+        self._episodes = list(self._envs)  # each env's settings in force this episode (a drawn target's)
         self.residual_names = residual_names_of(mode, self.kernel)
         self.single_action_space = action_space_of(mode, self.residual_names, self.body.n_muscles)
-        self.observation_layout = self.body.observation
+        self.observation_layout = self.body.observation.with_kind(observation)
         obs_dim = self.observation_layout.dim
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float64)
         self.action_space = batch_space(self.single_action_space, n)
@@ -184,6 +191,7 @@ class WalkVectorEnv(VectorEnv):
             schedule = target_schedule(s["target_speed"])
             family = self._params_of(s["params"])
             check_schedule(schedule, family, float(s["duration_s"]))
+            draw = speed_draw_of(s["speed_range"], s["speed_changes"], float(s["duration_s"]), schedule, family)
             params = family.vector(schedule.initial) if family is not None else self._nominal
             extra = family.extra_at(schedule.initial) if family is not None else {}
             return _EnvSettings(
@@ -195,7 +203,7 @@ class WalkVectorEnv(VectorEnv):
                 weights=RewardWeights.from_mapping(s["reward"] or {}), random_swap=s["random_swap"],
                 randomization=Randomization.from_mapping(s["randomize"], self.body.muscle_names)
                 if s["randomize"] is not None else None,
-                strength=strength_of(s["weakness"], self.body), pushes=list(s["pushes"] or []))
+                strength=strength_of(s["weakness"], self.body), pushes=list(s["pushes"] or []), draw=draw)
         except ValueError as exc:
             raise ValueError(f"{where}{exc}") from None
 
@@ -268,6 +276,10 @@ class WalkVectorEnv(VectorEnv):
             elif self._rngs[e] is None:
                 self._rngs[e] = seeding.np_random()[0]
             env, rng = self._envs[e], self._rngs[e]
+            if env.draw is not None:  # WalkEnv._start_drawn_target: the target first, then the other draws
+                env = self._drawn(env, env.draw.draw(rng))
+                infos.put_object(e, "speed_profile", env.schedule.text())
+            self._episodes[e] = env
             kernel.set_params(env.params, envs=[e])
             self._followers[e] = SpeedFollower(env.schedule, env.family) if env.scheduled else None
             if self._followers[e] is not None:
@@ -295,10 +307,23 @@ class WalkVectorEnv(VectorEnv):
         self._prev_delta_p[mask] = 0.0
         com, comv = self._com()
         self._distance_start[mask] = com[mask, 0]
-        self._observe(mask)
+        self._observe(mask, comv)
         self._walker_info(infos, mask, com, comv)
         self._running |= mask
         self._autoreset &= ~mask
+
+    def _drawn(self, env: _EnvSettings, schedule: SpeedSchedule) -> _EnvSettings:
+        """Env settings `env` for an episode whose target `schedule` was drawn (envs/env.py `drawn_start`)."""
+        s = env.settings
+        params, init = drawn_start(env.family, schedule, self._nominal, s["position_noise"], s["velocity_noise"],
+                                   s["init_offsets"], s["pelvis_height_offset"], s["swap_legs"])
+        return dataclasses.replace(env, params=params, init=init, schedule=schedule,
+                                   target_speed=float(schedule.initial))
+
+    def _target(self, e: int) -> float:
+        """Env e's target now (the reward's v*), as WalkEnv.current_target gives it."""
+        env = self._episodes[e]
+        return env.schedule.at(float(self.walkers.time[e])) if env.scheduled else env.target_speed
 
     def step(self, actions):
         """One env step of every running env: the action held over `frame_skip` control steps, each one
@@ -337,7 +362,7 @@ class WalkVectorEnv(VectorEnv):
         com, comv = self._com()
         for e in np.flatnonzero(failed).tolist():
             com[e], comv[e] = w.h.com(w.datas[e])  # its readings are the last healthy step's; WalkEnv reads the data
-        self._observe(good)
+        self._observe(good, comv)
         rewards, terms = self._rewards(good, prev_excitation, comv)
         infos = _Infos(n)
         for i, t in enumerate(TERMS):
@@ -371,7 +396,7 @@ class WalkVectorEnv(VectorEnv):
             if not w.active[e]:
                 continue
             t = float(w.time[e])
-            w.target_speed[e] = self._envs[e].schedule.at(t)
+            w.target_speed[e] = self._episodes[e].schedule.at(t)
             params = self._followers[e].params_at(t)
             if params is not None and self.mode != "direct":
                 self.kernel.set_params(params, envs=[e])
@@ -383,15 +408,21 @@ class WalkVectorEnv(VectorEnv):
         h = self.walkers.h
         return sensordata[:, h._com_xy], sensordata[:, h._comv_xy]
 
-    def _observe(self, rows: np.ndarray) -> None:
+    def _observe(self, rows: np.ndarray, comv: np.ndarray) -> None:
         """The observation of the envs of the bool mask `rows`, from their last readings (env.py's `observe`)."""
         if not rows.any():
             return
         w = self.walkers
         s = w.sensors
         xipos = w.reading("xipos").reshape(self.num_envs, -1, 3)
+        speeds = None
+        if self.observation_layout.has_speed:
+            target = np.array([self._target(e) for e in range(self.num_envs)])
+            controller = np.array([f.speed if f is not None and f.active else target[e]
+                                   for e, f in enumerate(self._followers)])
+            speeds = (target, comv[:, 0], controller)
         observe(self._fresh_obs, w.h, w.reading("qpos"), w.reading("qvel"), xipos, w.reading("act"), s["length"],
-                s["velocity"], s["force"], w.excitation)
+                s["velocity"], s["force"], w.excitation, self.observation_layout, speeds)
         np.copyto(self._obs, self._fresh_obs, where=rows[:, None])
 
     def _rewards(self, rows: np.ndarray, prev_excitation: np.ndarray, comv: np.ndarray):
@@ -418,10 +449,9 @@ class WalkVectorEnv(VectorEnv):
         vx, vy = comv[:, 0].tolist(), comv[:, 1].tolist()
         excitation_change, active, joint_limit = excitation_change.tolist(), active.tolist(), joint_limit.tolist()
         for e in index:
-            env = self._envs[e]
+            env = self._episodes[e]
             t = terms_from_sums(
-                env.weights, vx=vx[e], target_speed=env.schedule.at(float(w.time[e])) if env.scheduled
-                else env.target_speed, contact_load=w.contact_load(e),
+                env.weights, vx=vx[e], target_speed=self._target(e), contact_load=w.contact_load(e),
                 excitation_change=excitation_change[e], muscles=self.body.n_muscles, active_muscles=float(active[e]),
                 action_dim=self.action_dim, joint_limit=joint_limit[e], pitch=pitch[e], pitch_rate=pitch_rate[e],
                 vy=vy[e], residual_change=None if residual is None else residual[e])
@@ -468,10 +498,11 @@ class WalkVectorEnv(VectorEnv):
         e = self._env_index(env)
         if self.recorders is None:
             raise RuntimeError("create the vector env with record=True to record trajectories")
-        base = {"body": self.body.name, "body_weight_N": self.walkers.h.body_weight, "target_speed_m_s": self._envs[e].target_speed,
-                "mode": self.mode, "control_dt": self.control_dt}
-        if self._envs[e].scheduled:
-            base["speed_profile"] = self._envs[e].schedule.text()
+        episode = self._episodes[e]
+        base = {"body": self.body.name, "body_weight_N": self.walkers.h.body_weight,
+                "target_speed_m_s": episode.target_speed, "mode": self.mode, "control_dt": self.control_dt}
+        if episode.scheduled:
+            base["speed_profile"] = episode.schedule.text()
         base.update(meta or {})
         return self.recorders[e].trajectory(base)
 

@@ -198,7 +198,8 @@ JSON = st.recursive(st.one_of(st.none(), st.booleans(), st.integers(), st.floats
 
 @given(kwargs=st.dictionaries(st.sampled_from(["weakness", "reward", "position_noise", "velocity_noise", "duration_s",
                                                "frame_skip", "random_swap", "init_offsets", "pelvis_height_offset",
-                                               "render_size", "residual", "control_dt", "g"]), JSON, max_size=3))
+                                               "render_size", "residual", "control_dt", "g", "observation",
+                                               "speed_range", "speed_changes"]), JSON, max_size=3))
 @FUZZ
 def test_fuzz_env_kwargs_are_checked_or_valid(kwargs):
     from reflexdsl.agents.environments import EnvSpec, check_spec

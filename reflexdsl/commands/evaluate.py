@@ -178,19 +178,23 @@ def _residual_env(args, policy, episodes: int):
     if args.batch_envs:
         env = make_walker_vector_env("residual", args.batch_envs, topology, params, args.speed, args.duration,
                                      pushes, weakness, args.noise, swap_legs=legs == "left",
-                                     random_swap=legs == "random")
+                                     random_swap=legs == "random", observation=policy.observation)
         actions = env.single_action_space.shape
     else:
         env = make_walker_env("residual", topology, params, args.speed, args.duration, pushes, weakness, None,
-                              args.noise, swap_legs=legs == "left", random_swap=legs == "random")
+                              args.noise, swap_legs=legs == "left", random_swap=legs == "random",
+                              observation=policy.observation)
         actions = env.action_space.shape
     if actions != (policy.act_dim,):
         env.close()
         raise UserError(f"{args.policy}: the policy gives {policy.act_dim} actions, the env expects "
                         f"{actions[0]}", exit_code=1)
-    return env, {"topology": topology, "params": params, "speed": args.speed, "duration_s": args.duration,
-                 "noise": list(args.noise), "legs": legs, "pushes": [vars(p) for p in pushes] if pushes else [],
-                 "weakness": weakness}
+    setting = {"topology": topology, "params": params, "speed": args.speed, "duration_s": args.duration,
+               "noise": list(args.noise), "legs": legs, "pushes": [vars(p) for p in pushes] if pushes else [],
+               "weakness": weakness}
+    if policy.observation != "standard":  # only then: the JSON of every other policy stays as it was
+        setting["observation"] = policy.observation
+    return env, setting
 
 
 def _seeds(args) -> range:

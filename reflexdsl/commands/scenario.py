@@ -97,21 +97,23 @@ def parse_weakness(items: list[str]) -> dict[str, float]:
 
 
 def make_walker_env(mode, topology, params, speed, duration, pushes, weakness, residual, noise, *, record=False,
-                    render=False, swap_legs=False, random_swap=False):
-    """The walker env for `walk` and `evaluate`; a bad setting becomes a UserError."""
+                    render=False, swap_legs=False, random_swap=False, observation="standard"):
+    """The walker env for `walk` and `evaluate` (`observation`: a policy's layout, `Policy.observation`); a bad
+    setting becomes a UserError."""
     from reflexdsl.envs import make
 
     try:
         return make(mode, topology=topology, params=params, target_speed=speed,
                     duration_s=duration, pushes=pushes, weakness=weakness, residual=residual,
                     position_noise=noise[0], velocity_noise=noise[1], record=record,
-                    render_mode="rgb_array" if render else None, swap_legs=swap_legs, random_swap=random_swap)
+                    render_mode="rgb_array" if render else None, swap_legs=swap_legs, random_swap=random_swap,
+                    observation=observation)
     except ValueError as exc:  # reflexdsl.ReflexError is a UserError and passes through
         raise UserError(str(exc)) from None
 
 
 def make_walker_vector_env(mode, num_envs, topology, params, speed, duration, pushes, weakness, noise, *,
-                           swap_legs=False, random_swap=False):
+                           swap_legs=False, random_swap=False, observation="standard"):
     """`make_walker_env`'s env as a vector env of `num_envs` (envs/vector_env.py) whose ended envs wait to be
     reset (autoreset disabled), for running many episodes side by side; a bad setting becomes a UserError."""
     from gymnasium.vector import AutoresetMode
@@ -122,6 +124,6 @@ def make_walker_vector_env(mode, num_envs, topology, params, speed, duration, pu
         return make_vector(mode, num_envs, topology=topology, params=params, target_speed=speed,
                            duration_s=duration, pushes=pushes, weakness=weakness, position_noise=noise[0],
                            velocity_noise=noise[1], swap_legs=swap_legs, random_swap=random_swap,
-                           autoreset_mode=AutoresetMode.DISABLED)
+                           autoreset_mode=AutoresetMode.DISABLED, observation=observation)
     except ValueError as exc:
         raise UserError(str(exc)) from None

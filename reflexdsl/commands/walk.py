@@ -114,6 +114,7 @@ def run(args) -> int:
             raise UserError("--zero-residual and --policy exclude each other")
         mode = "residual"
     residual = [s.strip() for s in args.residual.split(",")] if args.residual else None
+    args.observation = policy.observation if policy is not None else "standard"
     env = _make_env(args, mode, pushes, weakness, residual, record=True, target=schedule)
     if policy is not None:
         probe = np.asarray(policy.act(np.zeros(env.observation_space.shape))).reshape(-1)
@@ -182,7 +183,7 @@ def run(args) -> int:
 def _make_env(args, mode, pushes, weakness, residual, record, target=None):
     return make_walker_env(mode, args.topology, args.params, args.speed if target is None else target, args.duration,
                            pushes, weakness, residual, args.noise, record=record, render=bool(args.video),
-                           swap_legs=args.swap)
+                           swap_legs=args.swap, observation=getattr(args, "observation", "standard"))
 
 
 def _schedule(args):

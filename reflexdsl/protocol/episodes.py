@@ -56,6 +56,7 @@ class ResolvedController:
     topology: str | None = None
     params: str | None = None
     policy: str | None = None  # the checkpoint file
+    observation: str = "standard"  # the policy's observation layout (envs/observation.py)
     hashes: dict[str, str] = field(default_factory=dict)
     missing: str | None = None  # why it does not run
 
@@ -93,6 +94,7 @@ def resolve_controller(index: int, c: Controller) -> ResolvedController:
                 r.missing = f"policy {c.policy}: {exc}"
                 return r
         r.mode = "residual" if policy.mode == "residual" else "direct"
+        r.observation = policy.observation
         r.topology, r.params, r.policy = c.topology or config["topology"], c.params or config["params"], str(policy.source)
     for what, path in (("topology", r.topology), ("params", r.params), ("policy", r.policy)):
         if path is None:
@@ -173,6 +175,8 @@ def plan_episodes(protocol: Protocol) -> Plan:
                         "weakness": condition.muscle_scales(), "pushes": pushes, **start}
                 if condition.speed_profile is not None:  # only then: the keys of every other episode stay
                     spec["speed_profile"] = condition.speed_profile
+                if r.observation != "standard":  # likewise
+                    spec["observation"] = r.observation
                 identity = {k2: v for k2, v in spec.items() if k2 not in ("topology", "params", "policy")}
                 identity.update(files=r.hashes, model=models[r.index])
                 key = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:24]
@@ -200,7 +204,8 @@ def _env_for(spec: dict):
                        duration_s=spec["duration_s"], pushes=[Push(**p) for p in spec["pushes"]],
                        weakness=spec["weakness"] or None, position_noise=spec["noise"][0],
                        velocity_noise=spec["noise"][1], swap_legs=spec["legs"] == "left",
-                       random_swap=spec["legs"] == "random", record=True)
+                       random_swap=spec["legs"] == "random", record=True,
+                       observation=spec.get("observation", "standard"))
         except ValueError as exc:
             raise UserError(str(exc), exit_code=1) from None
         _ENVS[env_key] = env
@@ -297,7 +302,7 @@ def _finish(key: str, spec: dict, run: dict, outcome: dict, traj: Trajectory, re
 
 
 # per process: a vector env by mode and topology (its envs are configured for each episode) and its size
-_VECTOR_ENVS: dict[tuple[str, str], Any] = {}
+_VECTOR_ENVS: dict[tuple[str, str, str], Any] = {}
 
 
 def _settings(spec: dict) -> dict:
@@ -320,12 +325,13 @@ def _vector_env_for(spec: dict, size: int):
 
     from reflexdsl.envs import make_vector
 
-    key = (spec["mode"], spec["topology"])
+    observation = spec.get("observation", "standard")
+    key = (spec["mode"], spec["topology"], observation)
     venv = _VECTOR_ENVS.get(key)
     if venv is None or venv.num_envs < size:
         try:
             venv = make_vector(spec["mode"], size, topology=spec["topology"], record=True,
-                               autoreset_mode=AutoresetMode.DISABLED)
+                               autoreset_mode=AutoresetMode.DISABLED, observation=observation)
         except ValueError as exc:
             raise UserError(str(exc), exit_code=1) from None
         _VECTOR_ENVS.clear()  # one at a time: the walkers of another mode are not needed by this batch's order
