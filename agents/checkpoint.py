@@ -8,7 +8,8 @@ Layout of `RUN_DIR/checkpoints/step_<012d>.ckpt`:
 
 The payload holds no numpy objects or custom classes, so it loads with torch's `weights_only=True`
 (no arbitrary pickle code runs): a numpy array is stored as {"__ndarray__": tensor} and comes back as
-the same numpy array; numpy scalars come back as Python numbers, tuples as lists.
+the same numpy array; numpy scalars come back as Python numbers, tuples as lists. Every tensor loads on the CPU,
+whatever device trained the run (`reflexdsl train --device cuda` saves CPU copies, and older files are mapped).
 """
 
 from __future__ import annotations
@@ -85,7 +86,8 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         raise CheckpointError(f"{path} is corrupt: its checksum does not match its content "
                               f"({len(data)} payload bytes; the file was truncated or altered)")
     try:
-        return _from_torch(torch.load(io.BytesIO(data), weights_only=True))
+        # map_location: a run trained on a GPU loads on a machine without one (its tensors come back on the CPU)
+        return _from_torch(torch.load(io.BytesIO(data), weights_only=True, map_location="cpu"))
     except Exception as exc:  # the checksum matched, so this is a writer bug or a foreign file
         lines = str(exc).strip().splitlines()  # some unpickling errors have no text ("", "3"): name the kind too
         raise CheckpointError(f"{path}: checksum is fine but the payload does not load: {type(exc).__name__}"

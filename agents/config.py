@@ -22,6 +22,10 @@ MODES = (*WALKER_MODES, "gym")
 # how the minibatch updates interleave with the env steps (agents/schedules.py); a run option, kept here because
 # this module loads without torch (the CLI builds its --schedule choices from it)
 SCHEDULES = ("rounds", "overlap")
+# how the K envs step (agents/environments.py make_vector_env) and the learner's torch device ("auto": cuda when
+# torch finds one, else cpu); torch-free here too, for the CLI's --vector and --device choices and recipes
+VECTORIZATIONS = ("sync", "async", "batch", "ray")
+DEVICES = ("cpu", "cuda", "auto")
 # evaluation episode e of a run with seed S starts from reset(seed=S + EVAL_SEED_OFFSET + e): never a training
 # seed; `reflexdsl evaluate --checkpoints` draws its validation starts from the same range (torch-free here too)
 EVAL_SEED_OFFSET = 1_000_000

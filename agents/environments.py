@@ -119,13 +119,19 @@ def make_env(spec: EnvSpec) -> gym.Env:
                 **spec.env_kwargs)
 
 
-def make_vector_env(spec: EnvSpec, n_envs: int, vectorization: str) -> gym.vector.VectorEnv:
+def make_vector_env(spec: EnvSpec, n_envs: int, vectorization: str, *, actors: int | None = None,
+                    address: str | None = None) -> gym.vector.VectorEnv:
     """K copies; autoreset in the same step, so `info["final_obs"]` holds the true last observation.
 
     "async" steps the envs in worker processes (worth it when a step is expensive, e.g. the walker),
     "sync" in this process (cheaper for classic-control envs), "batch" (the walker only) all K walkers in this
-    process by one BatchWalker call per control step (envs/vector_env.py; env by env the same as "sync").
+    process by one BatchWalker call per control step (envs/vector_env.py; env by env the same as "sync"),
+    "ray" on `actors` Ray actors of the cluster at `address` (agents/ray_envs.py; env by env the same as "sync").
     """
+    if vectorization == "ray":
+        from .ray_envs import RayVectorEnv
+
+        return RayVectorEnv(spec, n_envs, actors=actors, address=address)
     if vectorization == "batch":
         if spec.mode == "gym":
             raise ValueError("--vector batch is for the walker (--mode residual/direct/dep), not --env-id")

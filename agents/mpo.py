@@ -10,6 +10,11 @@ One `MPO.update(batch)` does, on a replayed minibatch:
      alpha_mean, alpha_std learned by gradient descent on their duals);
   4. Polyak-average the target networks.
 The loss pieces are module-level functions so the tests can check each against its definition.
+`device` (a torch device: "cpu", the default, or "cuda") holds the networks, duals, optimizers and the
+normalizer's tensors, and runs the updates; observations and minibatches come in as numpy arrays and actions go
+out as numpy arrays. The sampling noise is always drawn on the CPU from CPU generators (then moved), so a
+run's random numbers, and its checkpoints, do not depend on the device. On the CPU nothing is copied: the
+default path is the same as it was before `device` existed.
 agents/mpo_reference.py keeps the update as first written; tests/agents/test_mpo_reference.py holds this one
 to it bit for bit, so a speed-up here may change how, never what, it computes. A `PhaseClock` on the agent
 times the update's phases (`reflexdsl bench train --breakdown`).
@@ -117,27 +122,36 @@ NO_CLOCK = _NoClock()
 class MPO:
     """Actor, critic, their targets, the observation normalizer, the duals and the three optimizers."""
 
-    def __init__(self, obs_dim: int, act_dim: int, config: MPOConfig, seed: int = 0):
+    def __init__(self, obs_dim: int, act_dim: int, config: MPOConfig, seed: int = 0,
+                 device: str | torch.device = "cpu"):
         self.config = config
         self.obs_dim = obs_dim
         self.act_dim = act_dim
-        self.normalizer = ObservationNormalizer(obs_dim, config.obs_std_floor, config.obs_clip)
+        self.device = torch.device(device)
+        self.on_cpu = self.device.type == "cpu"
+        self.normalizer = ObservationNormalizer(obs_dim, config.obs_std_floor, config.obs_clip, device=self.device)
         with torch.random.fork_rng(devices=[]):  # deterministic init without touching global RNG state
-            torch.manual_seed(seed)
+            torch.manual_seed(seed)  # on the CPU whatever the device: the same initial networks everywhere
             self.actor = GaussianActor(obs_dim, act_dim, config.hidden_sizes, config.min_std, config.max_std,
-                                       config.init_mean_scale, config.initial_stds(act_dim))
-            self.critic = QCritic(obs_dim, act_dim, config.hidden_sizes)
+                                       config.init_mean_scale, config.initial_stds(act_dim)).to(self.device)
+            self.critic = QCritic(obs_dim, act_dim, config.hidden_sizes).to(self.device)
         self.target_actor = copy.deepcopy(self.actor).requires_grad_(False)
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
-        self.log_temperature = nn.Parameter(torch.tensor([config.init_log_temperature]))
-        self.log_penalty_temperature = nn.Parameter(torch.tensor([config.init_log_penalty_temperature]))
-        self.log_alpha_mean = nn.Parameter(torch.full((act_dim,), config.init_log_alpha_mean))
-        self.log_alpha_std = nn.Parameter(torch.full((act_dim,), config.init_log_alpha_std))
+        self.log_temperature = nn.Parameter(torch.tensor([config.init_log_temperature], device=self.device))
+        self.log_penalty_temperature = nn.Parameter(torch.tensor([config.init_log_penalty_temperature],
+                                                                 device=self.device))
+        self.log_alpha_mean = nn.Parameter(torch.full((act_dim,), config.init_log_alpha_mean, device=self.device))
+        self.log_alpha_std = nn.Parameter(torch.full((act_dim,), config.init_log_alpha_std, device=self.device))
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.lr_actor, fused=True)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic, fused=True)
         self.dual_optimizer = torch.optim.Adam(self.duals(), lr=config.lr_dual, fused=True)
         self.generator = torch.Generator().manual_seed(seed)
         self.clock: PhaseClock | _NoClock = NO_CLOCK
+
+    def tensor(self, array: np.ndarray) -> torch.Tensor:
+        """A numpy array as a tensor on the agent's device (on the CPU: the array's own memory, no copy)."""
+        tensor = torch.from_numpy(array)
+        return tensor if self.on_cpu else tensor.to(self.device)
 
     def duals(self) -> list[nn.Parameter]:
         return [self.log_temperature, self.log_penalty_temperature, self.log_alpha_mean, self.log_alpha_std]
@@ -154,14 +168,20 @@ class MPO:
         `actor`/`generator` replace the agent's own (the "overlap" schedule acts with a snapshot of the
         actor and its own generator while a background thread updates the agent)."""
         obs_t = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
+        if not self.on_cpu:
+            obs_t = obs_t.to(self.device)
         mean, std = (actor or self.actor)(self.actor_input(obs_t))
         if deterministic:
-            return mean.numpy()
+            return mean.cpu().numpy()
         noise = torch.randn(mean.shape, generator=generator or self.generator)
-        return (mean + std * noise).numpy()
+        if not self.on_cpu:
+            noise = noise.to(self.device)
+        return (mean + std * noise).cpu().numpy()
 
     def _sample(self, mean: torch.Tensor, std: torch.Tensor, count: int) -> torch.Tensor:
         noise = torch.randn((count, *mean.shape), generator=self.generator)
+        if not self.on_cpu:
+            noise = noise.to(self.device)
         return mean + std * noise
 
     # ---- learning
@@ -170,11 +190,11 @@ class MPO:
         """One minibatch: critic, then (unless `actor` is False, the critic warm-up) actor and duals, then
         the Polyak step of both targets."""
         self.clock.start()
-        obs = torch.from_numpy(batch["obs"])
+        obs = self.tensor(batch["obs"])
         with torch.no_grad():
             obs_norm = self.normalizer(obs)  # the critic's input, and the actor's: normalized once
-        stats = self.update_critic(obs, torch.from_numpy(batch["actions"]), torch.from_numpy(batch["rewards"]),
-                                   torch.from_numpy(batch["next_obs"]), torch.from_numpy(batch["discounts"]),
+        stats = self.update_critic(obs, self.tensor(batch["actions"]), self.tensor(batch["rewards"]),
+                                   self.tensor(batch["next_obs"]), self.tensor(batch["discounts"]),
                                    obs_norm=obs_norm)
         if actor:
             stats.update(self.update_actor(obs, obs_norm=obs_norm))
@@ -264,7 +284,8 @@ class MPO:
     # ---- checkpoints
 
     def state_dict(self) -> dict:
-        return {
+        """Everything a checkpoint keeps; on the CPU whatever the device, so that it loads anywhere."""
+        state = {
             "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
             "target_actor": self.target_actor.state_dict(), "target_critic": self.target_critic.state_dict(),
             "duals": {name: getattr(self, name).detach().clone() for name in self.dual_names},
@@ -274,6 +295,7 @@ class MPO:
             "normalizer": self.normalizer.state_dict(),
             "generator": self.generator.get_state(),
         }
+        return state if self.on_cpu else _on_cpu(state)
 
     def load_state_dict(self, state: dict) -> None:
         self.load_learned_state(state)
@@ -295,3 +317,14 @@ class MPO:
         self.normalizer.load_state_dict(state["normalizer"])
 
     dual_names = ("log_temperature", "log_penalty_temperature", "log_alpha_mean", "log_alpha_std")
+
+
+def _on_cpu(tree):
+    """`tree` (dicts, lists, tensors and plain values) with every tensor copied to the CPU."""
+    if isinstance(tree, torch.Tensor):
+        return tree.detach().cpu()
+    if isinstance(tree, dict):
+        return {key: _on_cpu(value) for key, value in tree.items()}
+    if isinstance(tree, list | tuple):
+        return type(tree)(_on_cpu(value) for value in tree)
+    return tree

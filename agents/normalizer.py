@@ -13,7 +13,8 @@ import torch
 
 
 class ObservationNormalizer:
-    def __init__(self, obs_dim: int, std_floor: float = 1e-2, clip: float = 10.0):
+    def __init__(self, obs_dim: int, std_floor: float = 1e-2, clip: float = 10.0, device=None):
+        self.device = device  # of the tensors the networks read (None: the CPU)
         self.std_floor = std_floor
         self.clip = clip
         self.count = 0.0
@@ -59,8 +60,8 @@ class ObservationNormalizer:
         return np.clip((obs - self.mean) / self.std, -self.clip, self.clip)
 
     def _refresh_tensors(self) -> None:
-        self._mean_t = torch.as_tensor(self.mean, dtype=torch.float32)
-        self._std_t = torch.as_tensor(self.std, dtype=torch.float32)
+        self._mean_t = torch.as_tensor(self.mean, dtype=torch.float32, device=self.device)
+        self._std_t = torch.as_tensor(self.std, dtype=torch.float32, device=self.device)
 
     def state_dict(self) -> dict:
         return {key: getattr(self, key) if np.isscalar(getattr(self, key)) else getattr(self, key).copy()

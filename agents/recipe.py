@@ -21,10 +21,9 @@ from typing import Any
 from reflexdsl.errors import UserError
 from reflexdsl.fileio import MiB, read_input
 
-from .config import MODES, RETIRED_MPO_OPTIONS, SCHEDULES, DEPConfig, MPOConfig
+from .config import DEVICES, MODES, RETIRED_MPO_OPTIONS, SCHEDULES, VECTORIZATIONS, DEPConfig, MPOConfig
 from .environments import EnvSpec
 
-VECTORIZATIONS = ("sync", "async", "batch")
 MAX_RECIPE_BYTES = 1 * MiB  # a run's config.json is ~3 KB
 SECTIONS = ("env", "hyperparameters", "options", "versions")
 
@@ -73,7 +72,8 @@ def read_recipe(path: str | Path) -> Recipe:
         "dep": _fields(_section(hparams, "dep", path, "hyperparameters."), DEPConfig, "hyperparameters.dep.", path)}
     for where, values, choices in (("env.mode", recipe.env, MODES),
                                    ("options.vectorization", recipe.options, VECTORIZATIONS),
-                                   ("options.schedule", recipe.options, SCHEDULES)):
+                                   ("options.schedule", recipe.options, SCHEDULES),
+                                   ("options.device", recipe.options, DEVICES)):
         name = where.split(".")[1]
         if name in values and values[name] not in choices:
             raise ValueError(f"{path}: {where} must be one of {', '.join(choices)}, got {values[name]!r}")

@@ -29,7 +29,7 @@ from reflexdsl.envs.observation import lengths_block
 from reflexdsl.fileio import write_json_atomic
 
 from . import checkpoint as ckpt
-from .config import EVAL_SEED_OFFSET, WALKER_MODES, HyperParameters
+from .config import DEVICES, EVAL_SEED_OFFSET, WALKER_MODES, HyperParameters
 from .dep import DEP, DEPSwitch
 from .environments import (
     WALKER_STEP_S,
@@ -53,7 +53,9 @@ class RunOptions:
     steps: int
     n_envs: int = 1
     seed: int = 0
-    vectorization: str = "sync"
+    vectorization: str = "sync"  # or "async", "batch", "ray" (agents/environments.py make_vector_env)
+    ray_actors: int | None = None  # "ray": the actors the envs are split over (None: as many as Ray offers CPUs)
+    device: str = "cpu"  # the learner's torch device, "cpu" or "cuda" (the envs are always on the CPU)
     schedule: str = "rounds"  # or "overlap" (agents/schedules.py)
     eval_every: int = 10_000
     eval_episodes: int = 3
@@ -66,7 +68,10 @@ class RunOptions:
     init_from: str | None = None  # checkpoint whose learned state a fresh run started from (Trainer.warm_start)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        data = dataclasses.asdict(self)
+        if data["ray_actors"] is None:  # not a ray run: its config reads as before the option existed
+            data.pop("ray_actors")
+        return data
 
 
 @dataclass
@@ -104,15 +109,23 @@ class Timers:
 
 
 class Trainer:
-    def __init__(self, run_dir: Path, spec: EnvSpec, hparams: HyperParameters, options: RunOptions):
+    """`ray_address`: with vectorization "ray", the cluster to sample on (None: RAY_ADDRESS if set, else a local
+    Ray started here); not a run option, since a resumed run may sample elsewhere."""
+
+    def __init__(self, run_dir: Path, spec: EnvSpec, hparams: HyperParameters, options: RunOptions,
+                 ray_address: str | None = None):
         self.run_dir = Path(run_dir)
         self.spec = spec
         self.hparams = hparams
         self.options = options
         if options.schedule not in SCHEDULE_TYPES:  # e.g. a run saved with the removed "spread" schedule
             raise ValueError(f"unknown update schedule {options.schedule!r} (known: {', '.join(SCHEDULE_TYPES)})")
+        options.device = resolve_device(options.device)
         keep_freed_memory_in_heap()
-        self.envs = make_vector_env(spec, options.n_envs, options.vectorization)
+        self.envs = make_vector_env(spec, options.n_envs, options.vectorization, actors=options.ray_actors,
+                                    address=ray_address)
+        if options.vectorization == "ray":
+            options.ray_actors = self.envs.actors  # the number Ray offered, recorded in config.json
         try:
             self.obs_dim, self.act_dim = check_spaces(self.envs.single_observation_space,
                                                       self.envs.single_action_space)
@@ -127,7 +140,7 @@ class Trainer:
         space = self.envs.single_action_space
         self.action_map = ActionMap(spec.action_map, space.low, space.high)
         mpo = hparams.mpo
-        self.agent = MPO(self.obs_dim, self.act_dim, mpo, seed=options.seed)
+        self.agent = MPO(self.obs_dim, self.act_dim, mpo, seed=options.seed, device=options.device)
         self.replay = ReplayBuffer(mpo.replay_size, self.obs_dim, self.act_dim, options.n_envs, mpo.n_step,
                                    mpo.discount)
         self.rng = np.random.default_rng(options.seed)
@@ -383,7 +396,7 @@ class Trainer:
         return {
             "env": self.spec.to_dict(), "steps": self.counters.steps, "episodes": self.counters.episodes,
             "updates": self.counters.updates, "n_envs": self.options.n_envs,
-            "vectorization": self.options.vectorization, "resumed": self.resumed,
+            "vectorization": self.options.vectorization, "device": self.options.device, "resumed": self.resumed,
             "session": {"steps": session_steps, "wall_s": total,
                         "steps_per_s": session_steps / total if total > 0 else None,
                         "timers_s": dataclasses.asdict(self.timers)},
@@ -410,6 +423,19 @@ def write_run_config(run_dir: Path, spec: EnvSpec, hparams: HyperParameters, opt
 
 def read_run_config(run_dir: Path) -> dict[str, Any]:
     return json.loads((Path(run_dir) / "config.json").read_text())
+
+
+def resolve_device(choice: str) -> str:
+    """The learner's torch device for a `--device` choice: "cpu", "cuda" (ValueError when torch finds no CUDA
+    device) or "auto" (cuda when torch finds one, else cpu)."""
+    if choice not in DEVICES:
+        raise ValueError(f"device must be one of {', '.join(DEVICES)}, got {choice!r}")
+    if choice == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if choice == "cuda" and not torch.cuda.is_available():
+        build = "a CPU-only build" if torch.version.cuda is None else f"built for CUDA {torch.version.cuda}"
+        raise ValueError(f"device cuda: torch {torch.__version__} ({build}) finds no CUDA device here")
+    return choice
 
 
 def keep_freed_memory_in_heap() -> None:

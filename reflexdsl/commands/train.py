@@ -26,7 +26,7 @@ import signal
 import sys
 from pathlib import Path
 
-from reflexdsl.agents.config import MAX_STEPS, SCHEDULES, WALKER_MODES
+from reflexdsl.agents.config import DEVICES, MAX_STEPS, SCHEDULES, VECTORIZATIONS, WALKER_MODES
 from reflexdsl.errors import UserError
 from reflexdsl.fileio import _TEMPORARY
 from reflexdsl.resources import DEFAULT_TOPOLOGY
@@ -38,11 +38,12 @@ RECIPE_OPTION_FLAGS = {"steps": "steps", "n_envs": "envs", "seed": "seed", "vect
                        "schedule": "schedule", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
                        "checkpoint_every": "checkpoint_every", "keep_checkpoints": "keep_checkpoints",
                        "log_every": "log_every", "save_replay": "save_replay", "progress": "progress",
-                       "tensorboard": "tensorboard", "init_from": "init_from"}
+                       "tensorboard": "tensorboard", "init_from": "init_from", "ray_actors": "ray_actors",
+                       "device": "device"}
 
 # run options that may differ when a run is resumed; everything else must match the saved run
 RESUMABLE_OPTIONS = ("eval_every", "eval_episodes", "checkpoint_every", "keep_checkpoints", "log_every",
-                     "save_replay", "progress", "tensorboard")
+                     "save_replay", "progress", "tensorboard", "ray_actors", "device")
 
 
 def register(subparsers) -> None:
@@ -68,11 +69,21 @@ def register(subparsers) -> None:
                         help="total env steps (transitions over all envs), e.g. 2e6 (required unless --config "
                              "gives options.steps)")
     parser.add_argument("--envs", type=_positive, metavar="K", help="parallel envs, one batched policy (default 8 for the walker, 1 for --env-id)")
-    parser.add_argument("--vector", choices=("auto", "sync", "async", "batch"),
-                        help="how the K envs step: in this process (sync), in worker processes (async), or the "
-                             "walker's K envs in this process in one batched call per control step (batch); "
+    parser.add_argument("--vector", choices=("auto", *VECTORIZATIONS),
+                        help="how the K envs step: in this process (sync), in worker processes (async), the "
+                             "walker's K envs in this process in one batched call per control step (batch), or on "
+                             "Ray actors, K/N envs each, the learner here (ray; pip install '.[ray]'); "
                              "auto = batch for the walker with --schedule overlap, async for the walker with K >= 2 and "
                              "--schedule rounds, else sync (default auto)")
+    parser.add_argument("--ray-actors", type=_positive, metavar="N",
+                        help="with --vector ray: the actors the K envs are split over, one CPU each (default: as many "
+                             "as the Ray cluster offers CPUs, at most K)")
+    parser.add_argument("--ray-address", metavar="HOST:PORT",
+                        help="with --vector ray: the Ray cluster to sample on, the address `ray start --head` printed "
+                             "(default: RAY_ADDRESS if set, else a local Ray started here)")
+    parser.add_argument("--device", choices=DEVICES,
+                        help="torch device of the learner (networks and MPO updates): cpu (default), cuda, or auto "
+                             "(cuda when torch finds one, else cpu); the envs always run on the CPU")
     parser.add_argument("--schedule", choices=SCHEDULES,
                         help="MPO updates in rounds of batch_iterations every steps_between_batches steps (the "
                              "reference; default for --env-id), or each "
@@ -119,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
         _apply_recipe(args)
     options.check_all(args, {"--seed": options.seed})
     options.output_path(out, "--out", folder=True)  # before any env is built: a file there, or /proc, is refused
+    if args.device is not None:
+        _device(args.device)  # --device cuda without CUDA: exit 2 before anything is built
     if args.steps is None:
         raise UserError("--steps is required", hint="e.g. --steps 2e6, or a --config whose options give steps")
     if args.resume:
@@ -162,9 +175,11 @@ def _apply_recipe(args) -> None:
     except ValueError as exc:
         raise UserError(f"--config {exc}", hint="a training config is a run's config.json", exit_code=1) from None
     _check_recipe(args.config, recipe, args.mode)
+    args.from_file = set()
     for name, dest in RECIPE_OPTION_FLAGS.items():
         if name in recipe.options and getattr(args, dest) is None:
             setattr(args, dest, recipe.options[name])
+            args.from_file.add(dest)
     env = recipe.env
     file_gym = env.get("mode") == "gym"
     if args.mode is None and args.env_id is None:
@@ -181,7 +196,7 @@ def _apply_recipe(args) -> None:
 # RunOptions field -> the type of the flag it stands for: a recipe's value has the flag's range
 RECIPE_OPTION_TYPES = {"steps": "_count", "n_envs": "_positive", "seed": "seed", "eval_every": "_count0",
                        "eval_episodes": "_positive", "checkpoint_every": "_count", "keep_checkpoints": "_count0",
-                       "log_every": "_count"}
+                       "log_every": "_count", "ray_actors": "_positive"}
 
 
 def _check_recipe(path: str, recipe, mode: str | None) -> None:
@@ -254,9 +269,11 @@ def _fresh(args, out: Path):
     if vectorization == "batch" and not walker:
         raise UserError("--vector batch is for the walker (--mode residual/direct/dep), not --env-id",
                         hint="use --vector sync or async for a Gymnasium env")
+    _check_ray(args, vectorization, n_envs)
     options = RunOptions(
         steps=args.steps, n_envs=n_envs, seed=0 if args.seed is None else args.seed,
-        vectorization=vectorization, schedule=schedule,
+        vectorization=vectorization, schedule=schedule, ray_actors=args.ray_actors,
+        device=_device(args.device or "cpu"),
         eval_every=_default(args.eval_every, 50_000 if walker else 5_000),
         eval_episodes=_default(args.eval_episodes, 3),
         checkpoint_every=_default(args.checkpoint_every, 25_000),
@@ -265,7 +282,7 @@ def _fresh(args, out: Path):
         save_replay=bool(args.save_replay), progress=args.progress,
         tensorboard=_default(args.tensorboard, True),
         init_from=None if source is None else str(source[0]))
-    trainer = _make_trainer(out, spec, hparams, options)
+    trainer = _make_trainer(out, spec, hparams, options, args.ray_address)
     if source is not None:
         path, payload = source
         try:
@@ -317,7 +334,11 @@ def _resume(args, out: Path):
         value = getattr(args, name)
         if value is not None:
             setattr(options, name, value)
-    trainer = _make_trainer(out, spec, hparams, options)
+    _check_ray(args, options.vectorization, options.n_envs)
+    if options.device not in DEVICES:
+        raise UserError(f"{path}: its run options name the device {options.device!r}", hint=hint, exit_code=1)
+    options.device = _device(options.device)
+    trainer = _make_trainer(out, spec, hparams, options, args.ray_address)
     try:
         trainer.restore(payload)
     except (KeyError, TypeError, ValueError, RuntimeError, IndexError, AttributeError) as exc:
@@ -486,7 +507,38 @@ def _check_gym_kwargs(env_id: str, kwargs: dict) -> None:
             raise UserError(f"--env-kwarg {name}: {env_id} takes a string (default {default!r}), got {shown}")
 
 
-def _make_trainer(out: Path, spec, hparams, options):
+def _device(choice: str) -> str:
+    """The learner's device for a --device choice (or a recipe's or a saved run's); exit 2 for cuda without CUDA."""
+    from reflexdsl.agents.trainer import resolve_device
+
+    try:
+        return resolve_device(choice)
+    except ValueError as exc:
+        raise UserError(f"--{exc}", hint="use --device cpu, or --device auto (cuda when there is one)") from None
+
+
+def _check_ray(args, vectorization: str, n_envs: int) -> None:
+    """--ray-actors and --ray-address belong to --vector ray (a --config file's ray_actors is dropped for another
+    --vector); with it, Ray must be installed, the actors at most the envs, and a cluster address must answer (a
+    message within seconds, not minutes of ray.init's retries)."""
+    if vectorization != "ray":
+        if args.ray_actors is not None and "ray_actors" in getattr(args, "from_file", ()):
+            args.ray_actors = None
+        for flag, value in (("--ray-actors", args.ray_actors), ("--ray-address", args.ray_address)):
+            if value is not None:
+                raise UserError(f"{flag} is for --vector ray (this run steps its envs with {vectorization})",
+                                hint=f"add --vector ray, or drop {flag}")
+        return
+    from reflexdsl.agents.ray_envs import require_ray
+
+    require_ray()
+    if args.ray_actors is not None and args.ray_actors > n_envs:
+        raise UserError(f"--ray-actors {args.ray_actors}: more actors than the {n_envs} envs (--envs); each "
+                        "actor holds at least one", hint=f"use --ray-actors {n_envs} or fewer, or more --envs")
+    options.ray_address(args.ray_address, "--ray-address")
+
+
+def _make_trainer(out: Path, spec, hparams, options, ray_address: str | None = None):
     """Build (and reset once, in this process) one env first, so that a bad env option is reported as a
     message before any worker process starts or any file is written."""
     import gymnasium as gym
@@ -504,7 +556,7 @@ def _make_trainer(out: Path, spec, hparams, options):
                 probe.step(probe.action_space.sample())
         finally:
             probe.close()
-        return Trainer(out, spec, hparams, options)
+        return Trainer(out, spec, hparams, options, ray_address=ray_address)
     except (ValueError, TypeError, AttributeError) as exc:  # spaces MPO cannot handle, or a bad --env-kwarg
         hint = "check the --env-kwarg values" if spec.env_kwargs else None
         raise UserError(f"{spec.describe()}: {str(exc).splitlines()[0][:500] if str(exc) else type(exc).__name__}",
