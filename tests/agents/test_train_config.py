@@ -41,7 +41,8 @@ def test_the_shipped_config_round_trips(repo_root, tmp_path, capsys):
     expected = json.loads(json.dumps(config))
     for name in RETIRED_MPO_OPTIONS:
         expected["hyperparameters"]["mpo"].pop(name, None)
-    expected["options"].update(steps=300, init_from=stage1, eval_every=0, tensorboard=False)
+    # device: every run records its learner's (issue 27); the shipped run predates the option and ran on the cpu
+    expected["options"].update(steps=300, init_from=stage1, eval_every=0, tensorboard=False, device="cpu")
     assert recorded["env"] == expected["env"]
     assert recorded["hyperparameters"] == expected["hyperparameters"]
     assert recorded["options"] == expected["options"]
