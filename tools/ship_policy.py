@@ -28,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("folder", help="the bundle folder, policies/<method>_<topology>_speed<v>[_<variant>]")
     p.add_argument("--params", required=True, help="the nominal parameter file the policy was trained on")
-    p.add_argument("--topology", default="topologies/h0918_rs2.reflex", help="its topology (the shipped name)")
+    p.add_argument("--topology", help="its topology (default: the one the recipe or the checkpoint names)")
     p.add_argument("--checkpoint", help="the chosen checkpoint, copied in as policy.ckpt")
     p.add_argument("--config", help="the run's config.json, copied in")
     p.add_argument("--eval", help="the run's eval.csv, copied in")
@@ -43,7 +43,15 @@ def main(argv: list[str] | None = None) -> int:
     for given, name in ((args.checkpoint, "policy.ckpt"), (args.config, "config.json"), (args.eval, "eval.csv")):
         if given:
             shutil.copyfile(given, folder / name)
-    bundle = write_bundle(folder, args.params, args.topology)
+    topology = args.topology
+    if topology is None:  # the run's own: its recipe's env, else its checkpoint's
+        recipe = folder / "config.json"
+        if recipe.is_file():
+            topology = json.loads(recipe.read_text()).get("env", {}).get("topology")
+        if topology is None and (folder / "policy.ckpt").is_file():
+            topology = load_checkpoint(folder / "policy.ckpt")["env"].get("topology")
+        topology = topology or "topologies/h0918_rs2.reflex"
+    bundle = write_bundle(folder, args.params, topology)
     nominal = (folder / NOMINAL).as_posix()
     for recipe in sorted(folder.glob("*config.json")):
         doc = json.loads(recipe.read_text())
