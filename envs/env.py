@@ -21,6 +21,9 @@ import gymnasium as gym
 import numpy as np
 
 from reflexdsl.bodyfile import load_body_description
+from reflexdsl.limits import MAX_DT_S as MAX_CONTROL_DT
+from reflexdsl.limits import MAX_DURATION_S, MAX_POSITION_NOISE, MAX_VELOCITY_NOISE
+from reflexdsl.limits import MIN_DT_S as MIN_CONTROL_DT
 from reflexdsl.resources import DEFAULT_TOPOLOGY, TOPOLOGIES
 
 from .gait_phase import GaitThresholds
@@ -83,11 +86,10 @@ def load_controller(topology, params=None, residual=None, dt: float = 0.005, spe
     return kernel, family
 
 
-# limits of the env's arguments (check_env_arguments); the noise limits are `walk --noise`'s: more starts in a fall
-MAX_POSITION_NOISE, MAX_VELOCITY_NOISE = 0.5, 5.0  # rad, rad/s (std)
+# limits of the env's arguments (check_env_arguments): the walker's bounds come from reflexdsl/limits.py (as the
+# commands use them), these are the env's own
 MAX_FRAME_SKIP = 1000
 MAX_RENDER_SIZE = 4096  # pixels per side
-MIN_CONTROL_DT, MAX_CONTROL_DT = 1e-4, 0.1  # s (as `--dt`)
 
 
 def _real(lo=None, hi=None, *, lo_open=False, optional=False):
@@ -166,7 +168,7 @@ def _render_mode(name, value):
 # what each argument of WalkEnv may be (besides mode, topology, params, target_speed, which are checked where
 # they are read); a value outside raises ValueError naming the argument
 ARGUMENT_CHECKS = {
-    "duration_s": _real(0, lo_open=True), "control_dt": _real(MIN_CONTROL_DT, MAX_CONTROL_DT),
+    "duration_s": _real(0, MAX_DURATION_S, lo_open=True), "control_dt": _real(MIN_CONTROL_DT, MAX_CONTROL_DT),
     "frame_skip": _whole(1, MAX_FRAME_SKIP), "residual": _names, "reward": _mapping(_real(), "number"),
     "position_noise": _real(0, MAX_POSITION_NOISE), "velocity_noise": _real(0, MAX_VELOCITY_NOISE),
     "random_swap": _flag, "pushes": _pushes, "weakness": _mapping(_real(0, 2, lo_open=True), "scale in (0, 2]"),

@@ -167,7 +167,8 @@ def test_fuzz_set_values_are_valid_or_a_value_error(name, text):
     ("weakness=5", "weakness must be an object"), ('weakness={"soleus_r": -1}', "weakness['soleus_r'] must be > 0"),
     ('weakness={"soleus_r": 1e308}', "<= 2"), ("g=abc", "no argument 'g'"), ("position_noise=1e308", "<= 0.5"),
     ("position_noise=NaN", "finite"), ("velocity_noise=-1", ">= 0"), ("duration_s=Infinity", "finite"),
-    ("duration_s=1e400", "finite"), ("duration_s=0", "> 0"), ("frame_skip=1.5", "whole number"),
+    ("duration_s=1e400", "finite"), ("duration_s=0", "> 0"), ("duration_s=1e9", "<= 600"),
+    ("frame_skip=1.5", "whole number"),
     ("frame_skip=0", "whole number in [1, 1000]"), ("frame_skip=true", "whole number"),
     ('reward={"grf": NaN}', "finite"), ('reward={"grf": "x"}', "finite number"), ("random_swap=1", "true or false"),
     ('pushes=[{"force_N": 100}]', "Push objects"), ('init_offsets={"knee_angle_r": 9}', "<= 3.14"),
@@ -181,6 +182,15 @@ def test_bad_env_kwargs_are_usage_errors(tmp_path, kwarg, message):
                             "--out", str(tmp_path / "run")])
     assert code == 2 and message in err and "check the --env-kwarg values" in err, err
     assert time.perf_counter() - t0 < 10 and not (tmp_path / "run").exists()
+
+
+def test_the_env_api_bounds_the_duration_as_the_commands_do():
+    """reflexdsl.envs.make takes the walker's longest episode (reflexdsl/limits.py), like walk --duration."""
+    import reflexdsl.envs as envs
+    from reflexdsl import limits
+
+    with pytest.raises(ValueError, match="duration_s must be <= 600"):
+        envs.make(duration_s=limits.MAX_DURATION_S * 2)
 
 
 @pytest.mark.parametrize("value, message", [("[" * 5000, "nested too deeply"), ("[" * 100_000, "characters long"),

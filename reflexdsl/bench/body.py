@@ -179,7 +179,7 @@ def measure_body(body: str, seconds: float = 10.0, repeats: int = 3, peer: str |
     params, params_note = shipped_params(desc, params)
     clock = time.perf_counter if wall else time.process_time
     load = {"start": _load_average()}
-    env = make("reflex", topology=topology, params=params, body=body, duration_s=1e6)
+    env = make("reflex", topology=topology, params=params, body=body, duration_s=bench_env.MAX_DURATION_S)
     try:
         walker = env.walker
         dt = walker.control_dt

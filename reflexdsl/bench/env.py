@@ -20,6 +20,8 @@ import math
 import time
 from dataclasses import dataclass
 
+from reflexdsl.limits import MAX_DURATION_S
+
 from .machine import describe_machine
 
 RAW = "raw mj_step (replayed states)"
@@ -96,8 +98,8 @@ def measure_env(topology: str, params: str | None, steps: int = 3000, repeats: i
 
     # CPU time of this process by default: on a shared machine wall time also counts other jobs' turns on the core
     clock = time.perf_counter if wall else time.process_time
-    # a long duration: episodes end by falling (reset, untimed), never by truncation mid-measurement
-    common = dict(topology=topology, params=params, duration_s=1e6)
+    # the longest episode the env takes: an episode ends by falling or by its time (either resets, untimed)
+    common = dict(topology=topology, params=params, duration_s=MAX_DURATION_S)
     reflex = make("reflex", **common)
     residual = make("residual", **common)
     try:
@@ -285,7 +287,7 @@ def _breakdown(env, clock, number: int) -> Breakdown:
         "foot forces (contacts)": feet,
         "other sensors (rest of _read_sensors)": max(0.0, us(walker._read_sensors) - muscle - feet),
         "health + fall checks": us(lambda: (walker._healthy(), walker.fallen())),
-        "observation / frame_skip": us(env._observation, per_env_step),
+        "observation / frame_skip": us(lambda: env._observation(walker.com()[1]), per_env_step),
         "reward terms / frame_skip": us(lambda: env._reward_terms(walker.excitation, walker.com()[1]), per_env_step),
         "info dict / frame_skip": us(lambda: env._info({}, *walker.com()), per_env_step),
     })
