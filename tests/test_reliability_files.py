@@ -9,14 +9,11 @@ examples each."""
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib.util
-import io
 import json
 import math
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -24,44 +21,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from fuzzing import FUZZ, bounded, run_cli  # tests/fuzzing.py
+from hypothesis import event, given
 from hypothesis import strategies as st
 
 import reflexdsl
-from reflexdsl.cli import main
 
-EXAMPLES = int(os.environ.get("REFLEXDSL_FUZZ_EXAMPLES", "25"))
-FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
 REPO = Path(__file__).resolve().parents[1]
 RS2 = str(REPO / "topologies" / "h0918_rs2.reflex")
 PARAMS = str(REPO / "topologies" / "h0918_rs2.speed1.2.params.json")
 POLICY = str(REPO / "policies" / "residual_h0918_rs2_speed1.2")
 
 
-def run_cli(argv):
-    """(exit code, stdout, stderr) of the CLI in this process, asserting no traceback."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main([str(a) for a in argv])
-        except SystemExit as exc:
-            code = exc.code
-    assert "Traceback" not in err.getvalue(), err.getvalue()
-    return code, out.getvalue(), err.getvalue()
 
 
-@contextlib.contextmanager
-def bounded(seconds: int):
-    """Fail (instead of hanging) when the block runs longer than `seconds`."""
-    def on_alarm(signum, frame):
-        raise AssertionError(f"still running after {seconds} s: a hang")
-    previous = signal.signal(signal.SIGALRM, on_alarm)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 # ---- special files: refused unread wherever a command reads a file the user names -----------------------------

@@ -23,30 +23,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from hypothesis import HealthCheck, event, given, settings
+from fuzzing import FUZZ, bounded, run_cli  # tests/fuzzing.py
+from hypothesis import event, given
 from hypothesis import strategies as st
 
 from reflexdsl.agents.config import DEPConfig, MPOConfig
 from reflexdsl.cli import main
 
-EXAMPLES = int(os.environ.get("REFLEXDSL_FUZZ_EXAMPLES", "25"))
-FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
 REPO = Path(__file__).resolve().parents[1]
 RS2 = str(REPO / "topologies" / "h0918_rs2.reflex")
 POLICY = REPO / "policies" / "residual_h0918_rs2_speed1.2_plain" / "policy.ckpt"
 REFLEXDSL = str(Path(sys.executable).with_name("reflexdsl"))
 
 
-def run_cli(argv):
-    """(exit code, stdout, stderr) of the CLI in this process, asserting no traceback."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(argv)
-        except SystemExit as exc:
-            code = exc.code
-    assert "Traceback" not in err.getvalue()
-    return code, out.getvalue(), err.getvalue()
 
 
 # ---- train --set: every hyperparameter a finite number of its type, within its range ---------------------
@@ -445,18 +434,6 @@ def test_a_fresh_run_folder_holding_only_a_killed_config_write_is_reused(tmp_pat
 LIMIT_S = 60  # one example: load, checks and a 0.1 s walk take well under a second
 
 
-@contextlib.contextmanager
-def bounded(seconds: int):
-    """Fail (instead of hanging) when the block runs longer than `seconds`."""
-    def on_alarm(signum, frame):
-        raise AssertionError(f"still running after {seconds} s: a hang")
-    previous = signal.signal(signal.SIGALRM, on_alarm)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 @pytest.fixture(scope="module")

@@ -6,9 +6,7 @@ guarantees; `make fuzz` runs the property tests with REFLEXDSL_FUZZ_EXAMPLES exa
 
 from __future__ import annotations
 
-import contextlib
 import fcntl
-import io
 import json
 import math
 import os
@@ -20,14 +18,12 @@ import time
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from fuzzing import FUZZ, bounded, run_cli  # tests/fuzzing.py
+from hypothesis import event, given
 from hypothesis import strategies as st
 
-from reflexdsl.cli import main
 from reflexdsl.errors import UserError
 
-EXAMPLES = int(os.environ.get("REFLEXDSL_FUZZ_EXAMPLES", "25"))
-FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "topologies" / "h0918_rs2.speed1.2.params.json"
 
@@ -48,30 +44,8 @@ name = "nominal"
 """
 
 
-def run_cli(argv):
-    """(exit code, stdout, stderr) of the CLI in this process, asserting no traceback."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main([str(a) for a in argv])
-        except SystemExit as exc:
-            code = exc.code
-    assert "Traceback" not in err.getvalue(), err.getvalue()
-    return code, out.getvalue(), err.getvalue()
 
 
-@contextlib.contextmanager
-def bounded(seconds: int):
-    """Fail (instead of hanging) when the block runs longer than `seconds`."""
-    def on_alarm(signum, frame):
-        raise AssertionError(f"still running after {seconds} s: a hang")
-    previous = signal.signal(signal.SIGALRM, on_alarm)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 # ---- the protocol file: strict types, the walker's bounds, counts refused before the plan -----------------------
