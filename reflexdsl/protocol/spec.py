@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from functools import cached_property
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -146,8 +147,10 @@ class Condition(_Strict):
             raise ValueError("a speed_profile goes with experiment = \"schedule\", and a schedule needs one")
         return self
 
+    @cached_property
     def schedule(self):
-        """The condition's SpeedSchedule (None: the controller's constant speed)."""
+        """The condition's SpeedSchedule (None: the controller's constant speed); parsed once, as `applies` asks
+        for it per controller."""
         if self.speed_profile is None:
             return None
         from reflexdsl.envs.speed import SpeedSchedule
@@ -237,8 +240,10 @@ class Protocol(_Strict):
         for name in names:
             if names.count(name) > 1:
                 raise ValueError(f"two conditions are named {name!r}")
+        applying = []  # per condition, how many controllers it applies to (counted once, used twice)
         for cond in self.conditions:
-            if not any(self.applies(cond, c) for c in self.controllers):
+            applying.append(sum(self.applies(cond, c) for c in self.controllers))
+            if not applying[-1]:
                 speeds = ", ".join(f"{v:g}" for v in cond.speeds) if cond.speeds is not None else "any"
                 methods = ", ".join(cond.methods) if cond.methods is not None else "any"
                 have = ", ".join(sorted({f"{c.method} at {c.speed:g} m/s" for c in self.controllers}))
@@ -248,19 +253,19 @@ class Protocol(_Strict):
             if ref is not None and ref not in names:
                 raise ValueError(f"report: no condition named {ref!r} (conditions: {', '.join(names)})")
         for cond in self.conditions:
-            schedule = cond.schedule()
+            schedule = cond.schedule
             if schedule is not None:
                 try:
                     schedule.check_within(cond.duration_s or self.duration_s)
                 except ValueError as exc:
                     raise ValueError(f"condition {cond.name!r}: {exc}") from None
-        total = 0
-        for cond in self.conditions:  # counted, not built: the plan is made only when it fits
+        total = 0  # counted, not built: the plan is made only when it fits
+        for cond, controllers in zip(self.conditions, applying, strict=True):
             noisy = self.starts.noisy if cond.noisy is None else cond.noisy
             if noisy and self.starts.first_seed + noisy - 1 > MAX_SEED:
                 raise ValueError(f"condition {cond.name!r}: the seeds of its {noisy} noisy starts from "
                                  f"{self.starts.first_seed} pass {MAX_SEED} (the largest seed)")
-            total += sum(self.applies(cond, c) for c in self.controllers) * (noisy + self.starts.nominal)
+            total += controllers * (noisy + self.starts.nominal)
         if total > MAX_EPISODES:
             raise ValueError(f"{total} episodes: more than the {MAX_EPISODES} one protocol may run (fewer noisy "
                              "starts, conditions or controllers)")
@@ -272,10 +277,10 @@ class Protocol(_Strict):
         return next(c for c in self.conditions if c.name == name)
 
     def applies(self, condition: Condition, controller: Controller) -> bool:
-        schedule = condition.schedule()  # a schedule starts at its controllers' speed
         return ((condition.speeds is None or any(abs(controller.speed - v) < 1e-9 for v in condition.speeds))
                 and (condition.methods is None or controller.method in condition.methods)
-                and (schedule is None or abs(controller.speed - schedule.initial) < 1e-9))
+                and (condition.speed_profile is None  # a schedule starts at its controllers' speed
+                     or abs(controller.speed - condition.schedule.initial) < 1e-9))
 
 
 # ------------------------------------------------------------------ reading, with file:line errors
