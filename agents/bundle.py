@@ -34,7 +34,8 @@ from pathlib import Path
 from typing import Any
 
 from reflexdsl.errors import UserError
-from reflexdsl.fileio import read_input
+from reflexdsl.fileio import read_input, sha256_file
+from reflexdsl.limits import finite, shown
 
 from .checkpoint import CheckpointError
 
@@ -111,10 +112,6 @@ class Bundle:
         return path
 
 
-def sha256_file(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def find_bundle(path: str | Path) -> Bundle | None:
     """The bundle `path` belongs to (a bundle folder, or a checkpoint file inside one), read and checked; None
     for anything else (a run folder, a checkpoint elsewhere)."""
@@ -162,20 +159,21 @@ def read_bundle(folder: str | Path) -> Bundle:
     slots, scale = residual.get("slots"), residual.get("scale")
     if not isinstance(slots, list) or not all(isinstance(s, str) for s in slots):
         raise bad("residual.slots must be a list of parameter names")
-    if isinstance(scale, bool) or not isinstance(scale, int | float):
-        raise bad(f"residual.scale must be a number, got {scale!r}")
+    if not finite(scale):
+        raise bad(f"residual.scale must be a finite number, got {shown(scale)}")
     bundle = Bundle(folder, residual_slots=tuple(slots), residual_scale=float(scale), **fields)
     nominal = bundle.nominal_path
     if not nominal.is_file():
         raise bad(f"the nominal parameter file {bundle.nominal} the policy was trained on is not in {folder}",
                   hint="restore it from git (`git checkout -- FILE`); the policy runs on no other file")
-    if sha256_file(nominal) != bundle.nominal_sha256:
+    data = nominal.read_bytes()  # read once: its digest, then its recorded structure
+    if hashlib.sha256(data).hexdigest() != bundle.nominal_sha256:
         raise bad(f"{nominal} is not the file the policy was trained on (its sha256 differs from the recorded "
                   f"{bundle.nominal_sha256[:12]}…)",
                   hint="restore it from git; to try the policy on other values, pass them with --params instead")
     try:
-        recorded = json.loads(nominal.read_text(encoding="utf-8")).get("topology_hash")
-    except (OSError, ValueError, AttributeError):
+        recorded = json.loads(data.decode("utf-8")).get("topology_hash")
+    except (ValueError, AttributeError):  # UnicodeDecodeError and JSONDecodeError are ValueErrors
         recorded = None
     if recorded != bundle.topology_hash:
         raise bad(f"{nominal} was written for topology_hash {str(recorded)[:12]}…, the manifest records "
@@ -215,8 +213,6 @@ def policy_params(policy, path: str, topology: str | Path | None, params: str | 
     `params` whose values differ from its nominal copy runs as asked, with a note on stderr: every recorded
     result of the bundle is on its nominal."""
     import sys
-
-    from reflexdsl.errors import UserError
 
     bundle = getattr(policy, "bundle", None)
     if bundle is not None and topology is not None:

@@ -20,6 +20,7 @@ from typing import Any
 
 from reflexdsl.errors import UserError
 from reflexdsl.fileio import MiB, read_input
+from reflexdsl.limits import shown
 
 from .config import DEVICES, MODES, RETIRED_MPO_OPTIONS, SCHEDULES, VECTORIZATIONS, DEPConfig, MPOConfig
 from .environments import EnvSpec
@@ -137,5 +138,4 @@ _NAMES = {bool: "true or false", str: "a string", int: "a whole number", float: 
 
 
 def _shown(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else f"{text[:40]}…({len(text)} characters)"
+    return shown(value, most=60, head=40)

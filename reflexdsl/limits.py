@@ -4,7 +4,7 @@ here, so a duration, a speed or a seed has the same range wherever it comes in.
 
 Upper limits protect the machine (memory and time grow with them) or are the edge of what the walker can do;
 each says which. `number` is the check of one value that did not come as text (a file's, an API argument's):
-strictly typed, so `true` or "25" is not a number.
+strictly typed, so `true` or "25" is not a number; `finite` tells whether a parsed value is one, bounds aside.
 """
 
 from __future__ import annotations
@@ -27,23 +27,35 @@ MAX_PUSH_TIME_S = 3600.0  # a push's start and period
 MAX_REALIZED_SPEED_M_S = 10.0
 
 
+def finite(value) -> bool:
+    """`value` is a finite number that a float can hold: not a bool (True is an int to Python, not a number to a
+    user), not NaN or ±inf, not an integer of hundreds of digits (JSON has them; float arithmetic on one raises
+    OverflowError)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def number(name: str, value, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
            whole: bool = False) -> float | int:
     """`value` if it is a finite number (a whole one with `whole`) in [lo, hi] (or (lo, hi] with `lo_open`);
     ValueError naming `name` otherwise. A bool or a string is never a number here."""
     integral = isinstance(value, numbers.Integral) and not isinstance(value, bool)
     if whole and not integral:
-        raise ValueError(f"{name} must be a whole number, got {_shown(value)}")
-    if not integral and not (isinstance(value, numbers.Real) and not isinstance(value, bool)
-                             and math.isfinite(value)):
-        raise ValueError(f"{name} must be a finite number, got {_shown(value)}")
+        raise ValueError(f"{name} must be a whole number, got {shown(value)}")
+    if not integral and not finite(value):
+        raise ValueError(f"{name} must be a finite number, got {shown(value)}")
     if lo is not None and (value <= lo if lo_open else value < lo):
-        raise ValueError(f"{name} must be {'>' if lo_open else '>='} {lo:g}, got {_shown(value)}")
+        raise ValueError(f"{name} must be {'>' if lo_open else '>='} {lo:g}, got {shown(value)}")
     if hi is not None and value > hi:
-        raise ValueError(f"{name} must be <= {hi:g}, got {_shown(value)}")
+        raise ValueError(f"{name} must be <= {hi:g}, got {shown(value)}")
     return value
 
 
-def _shown(value) -> str:
+def shown(value, most: int = 40, head: int = 30) -> str:
+    """`value`'s repr for a message: whole up to `most` characters, else its first `head` and its length."""
     text = repr(value)
-    return text if len(text) <= 40 else f"{text[:30]}…({len(text)} characters)"
+    return text if len(text) <= most else f"{text[:head]}…({len(text)} characters)"

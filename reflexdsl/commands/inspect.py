@@ -10,7 +10,7 @@ from pathlib import Path
 
 from reflexdsl.errors import UserError
 from reflexdsl.fileio import input_file
-from reflexdsl.limits import MAX_DURATION_S
+from reflexdsl.limits import MAX_DURATION_S, finite, shown
 
 from . import options
 
@@ -135,9 +135,8 @@ def run(args) -> int:
             if not lo <= args.speed <= hi:
                 raise UserError(f"--speed {args.speed:g} lies outside the knots of the speed family {args.params} "
                                 f"[{lo:g}, {hi:g}] m/s")
-        at = args.speed if args.speed is not None else None
-        family.apply(kernel, at)
-        extra = family.extra_at(at)
+        family.apply(kernel, args.speed)
+        extra = family.extra_at(args.speed)
     speed = args.speed if args.speed is not None else extra.get("speed")
     if args.sensitivity:
         return _run_sensitivity(args, kernel, speed)
@@ -188,7 +187,8 @@ def _write_inputs(path: str, kernel, inputs: dict, meta: dict) -> None:
 
 def _read_inputs(path: str, kernel):
     """The kernel inputs recorded in `path` (--save-inputs), every part checked before use: the archive's size
-    unpacked, the header's types, the arrays' kinds, shapes and values. UserError (exit 1) naming the problem."""
+    unpacked, the header's types, the arrays' kinds, shapes and values (that `path` is a regular file of at most
+    MAX_INPUTS_BYTES, `_check_args` made sure before any work). UserError (exit 1) naming the problem."""
     import zipfile
     import zlib
 
@@ -198,7 +198,6 @@ def _read_inputs(path: str, kernel):
         return UserError(f"{path}: not a kernel-inputs recording ({problem})",
                          hint="write one with `reflexdsl inspect ... --save-inputs FILE.npz`", exit_code=1)
 
-    input_file(path, "--inputs", MAX_INPUTS_BYTES)
     try:
         with zipfile.ZipFile(path) as archive:  # np.load would unpack a member of any size
             unpacked = sum(info.file_size for info in archive.infolist())
@@ -232,13 +231,13 @@ def _read_inputs(path: str, kernel):
         raise UserError(f"{path} was recorded with another topology", exit_code=1,
                         hint="inspect it with the topology it was recorded with")
     dt = header.get("dt")
-    if not (isinstance(dt, int | float) and not isinstance(dt, bool) and abs(dt - kernel.dt) <= 1e-12):
-        raise UserError(f"{path} was recorded with a control step of {dt!r} s, not {kernel.dt} s", exit_code=1)
+    if not (finite(dt) and abs(dt - kernel.dt) <= 1e-12):
+        raise UserError(f"{path} was recorded with a control step of {shown(dt)} s, not {kernel.dt} s", exit_code=1)
     params = header.get("params")
     if not isinstance(params, dict) or set(params) != set(kernel.param_names):
         raise UserError(f"{path}: its parameters do not match the topology's", exit_code=1)
     values = [params[n] for n in kernel.param_names]
-    if not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in values):
+    if not all(finite(v) for v in values):
         raise bad("its parameter values must be finite numbers")
     meta = header.get("meta", {})
     if not isinstance(meta, dict):
@@ -256,8 +255,7 @@ def _read_inputs(path: str, kernel):
                             f"({steps}, {len(kernel.residual_names)})", exit_code=1)
     meta = {k: v for k, v in meta.items() if isinstance(v, str | int | float | bool) or v is None}
     for key, value in list(meta.items()):  # shown in the report's title: the recorded walk's own numbers
-        if key in ("speed_target", "walked_s", "duration_s", "mean_speed") and not (
-                isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)):
+        if key in ("speed_target", "walked_s", "duration_s", "mean_speed") and not finite(value):
             meta.pop(key)
     meta["source"] = path
     return {"sensors": sensors, "phases": phases.astype(int), "residual": residual}, meta

@@ -50,7 +50,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from reflexdsl.protocol import Cache, Interrupted, load_protocol, plan_episodes, run_plan, write_report
+    from reflexdsl.protocol import Cache, load_protocol, plan_episodes
     from reflexdsl.protocol.report import output_problems
 
     if args.backend == "ray":
@@ -65,10 +65,12 @@ def run(args) -> int:
         raise UserError("; ".join(problems), hint="move it away or choose another --out")
     plan = plan_episodes(protocol)
     with _run_folder(out, create=not args.plan):
-        return _run(args, plan, protocol, Cache(out), Interrupted, run_plan, write_report)
+        return _run(args, plan, protocol, Cache(out))
 
 
-def _run(args, plan, protocol, cache, Interrupted, run_plan, write_report) -> int:  # noqa: N803 (a class)
+def _run(args, plan, protocol, cache) -> int:
+    from reflexdsl.protocol import Interrupted, run_plan, write_report
+
     for r in plan.controllers:
         if r.missing:
             print(f"missing  {r.controller.name}: {r.missing} (its rows say so)", file=sys.stderr)
@@ -107,10 +109,9 @@ def _run(args, plan, protocol, cache, Interrupted, run_plan, write_report) -> in
         print(stats_text, file=sys.stderr)
         for key, message in stats.errors.items():
             print(f"failed   episode {key}: {message}", file=sys.stderr)
-        state = None  # the report reads the cache as the run left it
+        # the report reads the cache as the run left it: the records it wrote, verified; those verified above stay
+        state = cache.scan(plan.episodes, known=state)
     started = time.perf_counter()
-    if state is None:
-        state = cache.scan(plan.episodes)
     files = write_report(plan, args.out, stats_text, render=not args.no_render, state=state)
     print(f"wrote    {', '.join(str(f) for f in files)} ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
     if args.report_only and state.damaged:

@@ -38,7 +38,7 @@ import numpy as np
 
 from reflexdsl.errors import UserError
 from reflexdsl.fileio import MiB, remove_stale_temporaries, write_text_atomic
-from reflexdsl.limits import MAX_REALIZED_SPEED_M_S
+from reflexdsl.limits import MAX_REALIZED_SPEED_M_S, finite
 from reflexdsl.trajectory import Trajectory
 
 CACHE_FOLDER = "episodes"
@@ -112,10 +112,14 @@ class Cache:
         _check_trajectory(key, self.trajectory_path(key), record)
         return record
 
-    def scan(self, episodes) -> CacheState:
-        """`read` of every episode (objects with `key` and `spec`), each key once."""
+    def scan(self, episodes, known: CacheState | None = None) -> CacheState:
+        """`read` of every episode (objects with `key` and `spec`), each key once; a result `known` holds (an
+        earlier scan of this cache, verified then) is taken as it is, not read again."""
         state = CacheState()
         for e in {e.key: e for e in episodes}.values():
+            if known is not None and e.key in known.results:
+                state.results[e.key] = known.results[e.key]
+                continue
             try:
                 result = self.read(e.key, e.spec)
             except DamagedRecord as exc:
@@ -169,10 +173,6 @@ def _parse(key: str, path: Path) -> dict:
 
 
 # ------------------------------------------------------------------ the record's schema and bounds
-def _number(value) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
 def _whole(value) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
@@ -215,7 +215,7 @@ def check_record(record: Any, key: str, spec: dict) -> None:
         raise bad("its spec's file names are not strings")
     duration = float(spec["duration_s"])
     survived, steps = record["survived_s"], record["steps"]
-    if not (_number(survived) and 0 <= survived <= duration + 1e-6):
+    if not (finite(survived) and 0 <= survived <= duration + 1e-6):
         raise bad(f"survived_s must be a number in [0, {duration:g}] s (the episode's length), got {survived!r}")
     most = math.ceil(duration / WALKER_STEP_S - 1e-9)
     if not (_whole(steps) and 1 <= steps <= most):
@@ -228,17 +228,17 @@ def check_record(record: Any, key: str, spec: dict) -> None:
         if not (record[name] is None or (isinstance(record[name], str) and len(record[name]) <= 10_000)):
             raise bad(f"{name} must be null or a text, got a {type(record[name]).__name__}")
     distance, speed = record["distance_m"], record["speed_m_s"]
-    if not (_number(speed) and abs(speed) <= MAX_REALIZED_SPEED_M_S):
+    if not (finite(speed) and abs(speed) <= MAX_REALIZED_SPEED_M_S):
         raise bad(f"speed_m_s must be a number within ±{MAX_REALIZED_SPEED_M_S:g} m/s (what a walker can "
                   f"average), got {speed!r}")
-    if not (_number(distance) and abs(distance - speed * max(survived, 1e-9)) <= 1e-6 * (1 + abs(distance))):
+    if not (finite(distance) and abs(distance - speed * max(survived, 1e-9)) <= 1e-6 * (1 + abs(distance))):
         raise bad(f"distance_m must be speed_m_s x survived_s, got {distance!r}")
-    if not _number(record["return"]):
+    if not finite(record["return"]):
         raise bad(f"return must be a finite number, got {record['return']!r}")
-    if not (_number(record["wall_s"]) and record["wall_s"] >= 0) or not (_whole(record["pid"]) and record["pid"] >= 0):
+    if not (finite(record["wall_s"]) and record["wall_s"] >= 0) or not (_whole(record["pid"]) and record["pid"] >= 0):
         raise bad("wall_s and pid must be numbers >= 0")
     rms = record["residual_rms"]
-    if not (isinstance(rms, dict) and all(_number(v) and 0 <= v <= 1 + 1e-9 for v in rms.values())):
+    if not (isinstance(rms, dict) and all(finite(v) and 0 <= v <= 1 + 1e-9 for v in rms.values())):
         raise bad("residual_rms must map each slot to an RMS in [0, 1] (actions lie in [-1, 1])")
     slots = record["residual_params"]
     if not (isinstance(slots, dict) and all(isinstance(v, str) for v in slots.values())):
@@ -258,9 +258,9 @@ def _check_metrics(metrics: Any, bad) -> None:
     for name, value in metrics.items():
         if not _plain_leaves(value):
             raise bad(f"metrics.{name} must hold numbers (finite or NaN), texts, flags or nulls")
-        if name.startswith("score_") and _number(value) and not 0 <= value <= 100:
+        if name.startswith("score_") and finite(value) and not 0 <= value <= 100:
             raise bad(f"metrics.{name} is a score in [0, 100] %, got {value}")
-        if name.endswith("speed_m_s") and _number(value) and abs(value) > MAX_REALIZED_SPEED_M_S:
+        if name.endswith("speed_m_s") and finite(value) and abs(value) > MAX_REALIZED_SPEED_M_S:
             raise bad(f"metrics.{name} must lie within ±{MAX_REALIZED_SPEED_M_S:g} m/s, got {value}")
         if name.startswith("n_cycles") and not (_whole(value) and value >= 0):
             raise bad(f"metrics.{name} must be a whole number >= 0, got {value!r}")
@@ -274,7 +274,9 @@ def _plain_leaves(value) -> bool:
         return all(_plain_leaves(v) for v in value)
     if isinstance(value, float):
         return not math.isinf(value)
-    return value is None or isinstance(value, str | int | bool)
+    if isinstance(value, int) and not isinstance(value, bool):
+        return finite(value)  # not an integer of hundreds of digits
+    return value is None or isinstance(value, str | bool)
 
 
 def _check_trajectory(key: str, path: Path, record: dict) -> None:

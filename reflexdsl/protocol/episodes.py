@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from reflexdsl.errors import UserError
+from reflexdsl.fileio import sha256_file
 from reflexdsl.resources import DEFAULT_TOPOLOGY
 from reflexdsl.trajectory import Trajectory
 
@@ -36,14 +37,6 @@ __all__ = ["CACHE_FOLDER", "EPISODE_FORMAT", "Cache", "Episode", "Plan", "Resolv
            "run_batch", "run_one"]
 
 EPISODE_FORMAT = 1
-
-
-def file_hash(path: str | Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 @dataclass
@@ -102,7 +95,7 @@ def resolve_controller(index: int, c: Controller) -> ResolvedController:
         if not Path(path).is_file():
             r.missing = f"{what} file {path} not found" + (f" ({c.note})" if c.note else "")
             return r
-        r.hashes[what] = file_hash(path)
+        r.hashes[what] = sha256_file(path)
     return r
 
 
@@ -145,7 +138,7 @@ def _body_hashes() -> dict[str, str]:
     hashes = {}
     for name in registered_bodies():
         body = load_body(name)
-        hashes[body.muscle_names] = file_hash(body.mjcf_path)
+        hashes[body.muscle_names] = sha256_file(body.mjcf_path)
     return hashes
 
 
