@@ -30,7 +30,7 @@ from reflexdsl.fileio import sha256_file
 from reflexdsl.resources import DEFAULT_TOPOLOGY
 from reflexdsl.trajectory import Trajectory
 
-from .cache import CACHE_FOLDER, KEPT_COLUMNS, KEPT_PREFIXES, Cache, write_record
+from .cache import CACHE_FOLDER, KEPT_COLUMNS, KEPT_PREFIXES, PATH_FIELDS, Cache, write_record
 from .spec import POLICY_METHODS, Condition, Controller, Protocol
 
 __all__ = ["CACHE_FOLDER", "EPISODE_FORMAT", "Cache", "Episode", "Plan", "ResolvedController", "plan_episodes",
@@ -130,47 +130,45 @@ def _starts(protocol: Protocol, condition: Condition) -> list[dict]:
     return out
 
 
-def _body_hashes() -> dict[str, str]:
-    """The MJCF hash of every registered body, by its muscles (how a controller's body is found)."""
-    from reflexdsl.bodyfile import registered_bodies
-    from reflexdsl.envs.model import load_body
-
-    hashes = {}
-    for name in registered_bodies():
-        body = load_body(name)
-        hashes[body.muscle_names] = sha256_file(body.mjcf_path)
-    return hashes
-
-
-def _model_hash(topology: str, hashes: dict[str, str]) -> str:
-    """The hash of the MJCF file of the body a controller's topology drives (its episodes rerun when it changes)."""
+def _model_hashes(controllers: list[ResolvedController]) -> dict[int, str]:
+    """Per runnable controller, the hash of the MJCF file of the body its topology drives, found as its walker
+    finds it (envs.model.body_of: the body the topology names, else the registered body of its muscles): its
+    episodes rerun when that file changes. One compile per topology file; no other body is loaded (or built)."""
     import reflexdsl
+    from reflexdsl.envs.model import body_of
 
-    muscles = tuple(reflexdsl.compile(reflexdsl.load(topology), n_envs=1).muscles)
-    return hashes.get(muscles, "")
+    by_topology: dict[str, str] = {}
+    for r in controllers:
+        if not r.missing and r.topology not in by_topology:
+            kernel = reflexdsl.compile(reflexdsl.load(r.topology), n_envs=1)
+            try:
+                by_topology[r.topology] = sha256_file(body_of(kernel).mjcf_path)
+            except ValueError:  # no registered body has its muscles: building its env says so
+                by_topology[r.topology] = ""
+    return {r.index: by_topology[r.topology] for r in controllers if not r.missing}
 
 
 def plan_episodes(protocol: Protocol) -> Plan:
-    bodies = _body_hashes()
     controllers = [resolve_controller(i, c) for i, c in enumerate(protocol.controllers)]
-    models = {r.index: _model_hash(r.topology, bodies) for r in controllers if not r.missing}
+    models = _model_hashes(controllers)
     episodes = []
     for condition in protocol.conditions:
         duration = condition.duration_s or protocol.duration_s
         pushes = [{"force_N": p.force, "start_s": p.start, "duration_s": p.duration, "period_s": p.period}
                   for p in condition.pushes]
+        weakness, starts = condition.muscle_scales(), _starts(protocol, condition)  # once per condition
         for r in controllers:
             if r.missing or not protocol.applies(condition, r.controller):
                 continue
-            for k, start in enumerate(_starts(protocol, condition)):
+            for k, start in enumerate(starts):
                 spec = {"format": EPISODE_FORMAT, "mode": r.mode, "topology": r.topology, "params": r.params,
                         "policy": r.policy, "speed": r.controller.speed, "duration_s": duration,
-                        "weakness": condition.muscle_scales(), "pushes": pushes, **start}
+                        "weakness": weakness, "pushes": pushes, **start}
                 if condition.speed_profile is not None:  # only then: the keys of every other episode stay
                     spec["speed_profile"] = condition.speed_profile
                 if r.observation != "standard":  # likewise
                     spec["observation"] = r.observation
-                identity = {k2: v for k2, v in spec.items() if k2 not in ("topology", "params", "policy")}
+                identity = {k2: v for k2, v in spec.items() if k2 not in PATH_FIELDS}
                 identity.update(files=r.hashes, model=models[r.index])
                 key = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:24]
                 episodes.append(Episode(r.index, condition.name, k, key, spec))
