@@ -123,8 +123,9 @@ def _run(args, plan, protocol, cache) -> int:
 
 @contextlib.contextmanager
 def _run_folder(out: Path, create: bool):
-    """The run folder, made if `create`, its stale temporaries removed and held with a lock for the run, so that
-    two runs never write one cache; nothing is made or held for --plan."""
+    """The run folder, made if `create`, held with a lock for the run, so that two runs never write one cache, and
+    then its stale temporaries removed (under the lock: another run's writes in flight are not stale); nothing is
+    made or held for --plan."""
     if not create:
         yield
         return
@@ -135,7 +136,16 @@ def _run_folder(out: Path, create: bool):
     why = folder_takes_files(out)
     if why is not None:
         raise UserError(f"--out {out}: nothing can be written there ({why})")
-    remove_stale_temporaries(out, {"report.md", "report.html", "results.json"})
+    from reflexdsl.protocol.report import REPORT_HTML, REPORT_MD, RESULTS_JSON
+
+    with _lock(out):
+        remove_stale_temporaries(out, {REPORT_MD, REPORT_HTML, RESULTS_JSON})
+        yield
+
+
+@contextlib.contextmanager
+def _lock(out: Path):
+    """An exclusive flock on DIR/.protocol.lock for the block; UserError if another run holds it."""
     try:
         import fcntl
     except ImportError:  # not on this system: no lock (two runs on one folder are the user's to avoid)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from reflexdsl.resources import DEFAULT_BODY
 from reflexdsl.trajectory import Trajectory
 
 CROP = (0.06, 0.97, 0.18, 0.82)  # top, bottom, left, right of a still frame, as fractions of the rendered one
@@ -40,8 +41,6 @@ class TrajectoryRenderer:
         return self._bodies[body]
 
     def frame(self, traj: Trajectory, t: float, arrow: bool = False, crop: bool = False) -> np.ndarray:
-        from reflexdsl.resources import DEFAULT_BODY
-
         mujoco = self._mujoco
         w, renderer = self._for(str(traj.meta.get("body", DEFAULT_BODY)))
         k = int(np.clip(np.searchsorted(traj.time, t), 0, len(traj.time) - 1))
