@@ -8,7 +8,7 @@ from collections.abc import Iterator
 from reflexdsl.lang.checks.common import report
 from reflexdsl.lang.diagnostics import Diagnostic, Span, did_you_mean
 from reflexdsl.lang.frontend.syntax import reserved_words
-from reflexdsl.lang.model.bodies import BODIES, body_of, body_problem
+from reflexdsl.lang.model.bodies import BODIES, body_problem, known_body
 from reflexdsl.lang.model.topology import GAIT_PHASES, GAIT_SETTINGS, TRUNK, Topology
 
 
@@ -143,7 +143,7 @@ def unknown_body(topo: Topology) -> Iterator[Diagnostic]:
 
 def not_in_body(topo: Topology) -> Iterator[Diagnostic]:
     """W605: with `model NAME`, the declared muscles and dofs are the body's."""
-    body = body_of(topo) if body_problem(topo) is None else None
+    body = known_body(topo)
     if body is None:
         return
     for kind, decl, known in (("muscle", topo.muscles, body.muscles), ("dof", topo.dofs, body.dofs)):

@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 from reflexdsl.lang.checks.common import label, number, report
 from reflexdsl.lang.diagnostics import Diagnostic, Span, did_you_mean
-from reflexdsl.lang.model.bodies import DEFAULT_DOFS, body_of, body_problem
+from reflexdsl.lang.model.bodies import DEFAULT_DOFS, known_body
 from reflexdsl.lang.model.topology import TRUNK, Pathway, Topology
 
 
@@ -63,7 +63,7 @@ def unknown_dof(topo: Topology) -> Iterator[Diagnostic]:
     if topo.dofs is not None:
         dofs = topo.dof_names
     else:
-        body = body_of(topo) if body_problem(topo) is None else None
+        body = known_body(topo)
         dofs = list(body.dofs if body is not None else DEFAULT_DOFS)
     for _block, p in topo.pathways():
         if p.window is not None and p.window.dof not in dofs:

@@ -23,15 +23,13 @@ class Body:
     legs: tuple[str, ...] = ("r", "l")
 
 
-def _registered() -> dict[str, Body]:
-    bodies = {}
-    for name, path in registered_bodies().items():
-        desc = read_body_file(path)
-        bodies[name] = Body(name=desc.name, muscles=desc.muscles, dofs=desc.dofs, legs=desc.legs)
-    return bodies
+def _body(path: str | Path) -> Body:
+    """The language's view of the body description at `path` (UserError for a file that is not a valid one)."""
+    desc = read_body_file(path)
+    return Body(name=desc.name, muscles=desc.muscles, dofs=desc.dofs, legs=desc.legs)
 
 
-BODIES: dict[str, Body] = _registered()
+BODIES: dict[str, Body] = {name: _body(path) for name, path in registered_bodies().items()}
 
 DEFAULT_DOFS = BODIES[DEFAULT_BODY].dofs
 
@@ -51,8 +49,16 @@ def body_of(topo) -> Body | None:
         return None
     if not topo.model_is_file:
         return BODIES.get(topo.model)
-    desc = read_body_file(model_file(topo.file, topo.model))
-    return Body(name=desc.name, muscles=desc.muscles, dofs=desc.dofs, legs=desc.legs)
+    return _body(model_file(topo.file, topo.model))
+
+
+def known_body(topo) -> Body | None:
+    """The body a topology names, None when it names none, an unknown one or a file that is not a valid body
+    description (what the checks and the defaults read; E207 reports the problem)."""
+    try:
+        return body_of(topo)
+    except UserError:
+        return None
 
 
 def body_problem(topo) -> str | None:

@@ -3,7 +3,7 @@ where the file leaves them out (SCONE's defaults where SCONE has one)."""
 
 from __future__ import annotations
 
-from reflexdsl.lang.model.bodies import DEFAULT_DOFS, body_of, body_problem
+from reflexdsl.lang.model.bodies import DEFAULT_DOFS, known_body
 from reflexdsl.lang.model.topology import (
     DEFAULT_REST,
     GAIT_PHASES,
@@ -25,7 +25,7 @@ def fill_defaults(topo: Topology) -> Topology:
     if topo.phases is None:
         topo.phases = Declared(names=list(GAIT_PHASES))
     if topo.dofs is None:
-        model = body_of(topo) if body_problem(topo) is None else None
+        model = known_body(topo)
         topo.dofs = Declared(names=list(model.dofs if model else DEFAULT_DOFS))
     if topo.clip is None:
         topo.clip = list(PAPER_CLIP)
