@@ -45,10 +45,15 @@ class ParamFile:
 
     def apply(self, kernel) -> None:
         """Set `kernel.params` from this file (the kernel must be compiled from the same topology)."""
-        if tuple(kernel.param_names) != self.names:
-            raise ReflexError([make("E703", self.path, None, "the kernel was compiled from another topology than "
-                                    "this parameter file", "compile the topology the file was written for")])
+        _check_kernel(kernel, self.names, self.path)
         kernel.params = self.vector()
+
+
+def _check_kernel(kernel, names: tuple[str, ...], path: str) -> None:
+    """E703 unless `kernel` has the parameters `names` (was compiled from the topology of the file at `path`)."""
+    if tuple(kernel.param_names) != names:
+        raise ReflexError([make("E703", path, None, "the kernel was compiled from another topology than "
+                                "this parameter file", "compile the topology the file was written for")])
 
 
 def _table(topo: Topology) -> ParameterTable:
@@ -123,11 +128,9 @@ def _fail(where: str, code: str, message: str, hint: str | None = None) -> Refle
     return ReflexError([make(code, where, None, message, hint)])
 
 
-def _read_doc(path: str | os.PathLike) -> tuple[dict, dict, dict]:
-    """The parsed document of a parameter file, its `params` and its `extra`, with everything checked that does
-    not depend on a topology (E701, E702)."""
-    where = str(path)
-    fail = functools.partial(_fail, where)
+def _load_doc(path: str | os.PathLike) -> Any:
+    """The parsed JSON document of a parameter or family file (E701 for one that cannot be read or parsed)."""
+    fail = functools.partial(_fail, str(path))
     try:
         if Path(path).exists() and not Path(path).is_file():  # a FIFO would block the read forever
             raise fail("E701", "not a regular file", "give the path of a .params.json file")
@@ -146,6 +149,13 @@ def _read_doc(path: str | os.PathLike) -> tuple[dict, dict, dict]:
                    "a parameter file is written by `reflexdsl optimize` or reflexdsl.write_params") from None
     except (ValueError, RecursionError) as exc:  # a 5 000-digit integer, or nesting deeper than Python's stack
         raise fail("E701", f"not a readable JSON document: {str(exc)[:120] or type(exc).__name__}") from None
+    return doc
+
+
+def _params_doc(where: str, doc: Any) -> tuple[dict, dict]:
+    """The `params` and `extra` of a parameter file's document, with everything checked that does not depend on
+    a topology (E702)."""
+    fail = functools.partial(_fail, where)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
         raise fail("E702", f"not a reflexdsl parameter file (format {found!r}, expected {FORMAT!r})")
@@ -158,7 +168,45 @@ def _read_doc(path: str | os.PathLike) -> tuple[dict, dict, dict]:
     problem = _extra_problem(extra)
     if problem:
         raise fail("E702", problem, "`reflexdsl optimize` writes these; fix or remove the entry")
-    return doc, params, extra
+    return params, extra
+
+
+def _read_doc(path: str | os.PathLike) -> tuple[dict, dict, dict]:
+    """The parsed document of a parameter file, its `params` and its `extra` (E701, E702)."""
+    doc = _load_doc(path)
+    return (doc, *_params_doc(str(path), doc))
+
+
+STRUCTURE_HINT = ("the pathways, parameter names, bounds or delays changed since; re-optimize, or restore the "
+                  "topology the parameters belong to")
+
+
+def _check_topology(where: str, doc: dict, topo: Topology, noun: str) -> str:
+    """E703 unless the document (a parameter `file` or a `family`) is for `topo`'s name and structure; the
+    structure hash."""
+    fail = functools.partial(_fail, where)
+    want_hash = structure_hash(resolve(topo))
+    if doc.get("topology") != topo.name:
+        raise fail("E703", f"the {noun} is for topology {doc.get('topology')!r}, not {topo.name!r}",
+                   f"pass the topology the {noun} was optimized for")
+    if doc.get("topology_hash") != want_hash:
+        raise fail("E703", f"the {noun} was written for another structure of {topo.name!r} (topology_hash "
+                   f"{str(doc.get('topology_hash'))[:12]}…, this file's topology has {want_hash[:12]}…)",
+                   STRUCTURE_HINT)
+    return want_hash
+
+
+def _names_problem(params: dict, table: ParameterTable) -> str | None:
+    """What `params` lacks of `table`'s names and has besides them (None: exactly its names)."""
+    unknown = [n for n in params if n not in table.index]
+    missing = [n for n in table.names if n not in params]
+    parts = []
+    if unknown:
+        hint = did_you_mean(unknown[0], table.names)
+        parts.append(f"unknown names: {', '.join(unknown[:5])}" + (f" ({hint})" if hint else ""))
+    if missing:
+        parts.append(f"missing names: {', '.join(missing[:5])}" + (" …" if len(missing) > 5 else ""))
+    return "; ".join(parts) or None
 
 
 def _checked_value(where: str, spec, v) -> float:
@@ -169,31 +217,22 @@ def _checked_value(where: str, spec, v) -> float:
     return float(v)
 
 
+NAMES_HINT = "parameter files use canonical names (`reflexdsl params TOPOLOGY`)"
+
+
 def read_params(path: str | os.PathLike, topo: Topology) -> ParamFile:
     """Read and validate a parameter file against `topo`."""
-    where = str(path)
-    fail = functools.partial(_fail, where)
-    doc, params, extra = _read_doc(path)
-    want_hash = structure_hash(resolve(topo))
-    if doc.get("topology") != topo.name:
-        raise fail("E703", f"the file is for topology {doc.get('topology')!r}, not {topo.name!r}",
-                   "pass the topology the file was optimized for")
-    if doc.get("topology_hash") != want_hash:
-        raise fail("E703", f"the file was written for another structure of {topo.name!r} (topology_hash "
-                   f"{str(doc.get('topology_hash'))[:12]}…, this file's topology has {want_hash[:12]}…)",
-                   "the pathways, parameter names, bounds or delays changed since; re-optimize, or restore "
-                   "the topology the parameters belong to")
+    return _params_file(str(path), _load_doc(path), topo)
+
+
+def _params_file(where: str, doc: Any, topo: Topology) -> ParamFile:
+    """A parameter file's parsed document validated against `topo` (E702–E705)."""
+    params, extra = _params_doc(where, doc)
+    want_hash = _check_topology(where, doc, topo, "file")
     table = _table(topo)
-    unknown = [n for n in params if n not in table.index]
-    missing = [n for n in table.names if n not in params]
-    if unknown or missing:
-        parts = []
-        if unknown:
-            hint = did_you_mean(unknown[0], table.names)
-            parts.append(f"unknown names: {', '.join(unknown[:5])}" + (f" ({hint})" if hint else ""))
-        if missing:
-            parts.append(f"missing names: {', '.join(missing[:5])}" + (" …" if len(missing) > 5 else ""))
-        raise fail("E704", "; ".join(parts), "parameter files use canonical names (`reflexdsl params TOPOLOGY`)")
+    problem = _names_problem(params, table)
+    if problem:
+        raise _fail(where, "E704", problem, NAMES_HINT)
     values = {spec.name: _checked_value(where, spec, params[spec.name]) for spec in table.specs}
     return ParamFile(path=where, topology=str(doc["topology"]), topology_hash=want_hash, values=values,
                      extra=extra, names=table.names)
@@ -256,6 +295,12 @@ class Knot:
     values: np.ndarray  # in the topology's parameter order
     init_offsets: dict[str, float]
     pelvis_height_offset: float
+
+    @classmethod
+    def from_extra(cls, speed: float | None, values: np.ndarray, extra: dict) -> Knot:
+        """A knot with the walker's entries of a (checked) `extra`: init_offsets and pelvis_height_offset."""
+        return cls(speed, values, {n: float(v) for n, v in extra.get("init_offsets", {}).items()},
+                   float(extra.get("pelvis_height_offset", 0.0)))
 
 
 @dataclass
@@ -332,21 +377,8 @@ class ParamFamily:
                          extra=self.extra_at(speed), names=self.names)
 
     def apply(self, kernel, speed: float) -> None:
-        if tuple(kernel.param_names) != self.names:
-            raise ReflexError([make("E703", self.path, None, "the kernel was compiled from another topology than "
-                                    "this parameter file", "compile the topology the file was written for")])
+        _check_kernel(kernel, self.names, self.path)
         kernel.params = self.vector(speed)
-
-
-def is_family_file(path: str | os.PathLike) -> bool:
-    """Whether `path` is a speed-family file (False for anything else, readable or not)."""
-    try:
-        if not Path(path).is_file() or Path(path).stat().st_size > 64 * 2**20:
-            return False
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
-        return False
-    return isinstance(doc, dict) and doc.get("format") == FAMILY_FORMAT
 
 
 def read_family(path: str | os.PathLike, topo: Topology) -> ParamFamily:
@@ -354,21 +386,13 @@ def read_family(path: str | os.PathLike, topo: Topology) -> ParamFamily:
     (E701–E705; a malformed knot is E702)."""
     where = str(path)
     fail = functools.partial(_fail, where)
-    if not is_family_file(path):
-        single = read_params(path, topo)
+    doc = _load_doc(path)
+    if not isinstance(doc, dict) or doc.get("format") != FAMILY_FORMAT:
+        single = _params_file(where, doc, topo)
         speed = single.extra.get("speed")
-        knot = Knot(float(speed) if _finite(speed) else None, single.vector(),
-                    dict(single.extra.get("init_offsets", {})), float(single.extra.get("pelvis_height_offset", 0.0)))
+        knot = Knot.from_extra(float(speed) if _finite(speed) else None, single.vector(), single.extra)
         return ParamFamily(where, single.topology, single.topology_hash, single.names, [knot], dict(single.extra))
-    doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    want_hash = structure_hash(resolve(topo))
-    if doc.get("topology") != topo.name:
-        raise fail("E703", f"the family is for topology {doc.get('topology')!r}, not {topo.name!r}",
-                   "pass the topology the family was optimized for")
-    if doc.get("topology_hash") != want_hash:
-        raise fail("E703", f"the family was written for another structure of {topo.name!r} (topology_hash "
-                   f"{str(doc.get('topology_hash'))[:12]}…, this file's topology has {want_hash[:12]}…)",
-                   "re-optimize, or restore the topology the parameters belong to")
+    want_hash = _check_topology(where, doc, topo, "family")
     if doc.get("interpolation", "linear") != "linear":
         raise fail("E702", f"unknown interpolation {doc.get('interpolation')!r}", "the families are \"linear\"")
     extra = doc.get("extra", {})
@@ -389,20 +413,15 @@ def read_family(path: str | os.PathLike, topo: Topology) -> ParamFamily:
             raise fail("E702", f"knot {k + 1}: speed {speed:g} m/s does not follow {knots[-1].speed:g} m/s",
                        "knots go in ascending speed, one per speed")
         params = item["params"]
-        unknown = [n for n in params if n not in table.index]
-        missing = [n for n in table.names if n not in params]
-        if unknown or missing:
-            detail = f"unknown names: {', '.join(unknown[:5])}" if unknown else \
-                f"missing names: {', '.join(missing[:5])}"
-            raise fail("E704", f"knot {k + 1} ({speed:g} m/s): {detail}",
-                       "parameter files use canonical names (`reflexdsl params TOPOLOGY`)")
+        problem = _names_problem(params, table)
+        if problem:
+            raise fail("E704", f"knot {k + 1} ({speed:g} m/s): {problem}", NAMES_HINT)
         knot_extra = item.get("extra", {})
         problem = _extra_problem(knot_extra) if isinstance(knot_extra, dict) else "`extra` must be an object"
         if problem:
             raise fail("E702", f"knot {k + 1} ({speed:g} m/s): {problem}")
         values = np.array([_checked_value(where, spec, params[spec.name]) for spec in table.specs])
-        knots.append(Knot(float(speed), values, {n: float(v) for n, v in knot_extra.get("init_offsets", {}).items()},
-                          float(knot_extra.get("pelvis_height_offset", 0.0))))
+        knots.append(Knot.from_extra(float(speed), values, knot_extra))
     rates = []
     for key in ("transition_rate_m_s2", "deceleration_rate_m_s2"):
         rate = doc.get(key)
