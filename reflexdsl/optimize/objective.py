@@ -168,6 +168,18 @@ class SearchSpace:
                              self.upper[:size], self.n_kernel, self.body)
         return [single.split(x[k * size:(k + 1) * size]) for k in range(len(self.knots))]
 
+    def family(self, x: np.ndarray, transition_rate: float | None = None,
+               deceleration_rate: float | None = None):
+        """A family vector as the speed family it stands for (a paramfile.ParamFamily of no file: its knots,
+        interpolated as a family file's are)."""
+        from reflexdsl.lang.tools.paramfile import Knot, ParamFamily
+
+        knots = [Knot(speed, params, offsets, height)
+                 for speed, (params, offsets, height) in zip(self.knots, self.split_family(x), strict=True)]
+        names = tuple(n.partition("/")[2] for n in self.names[:self.n_kernel])
+        return ParamFamily("<candidate>", "", "", names, knots, transition_rate=transition_rate,
+                           deceleration_rate=deceleration_rate)
+
     def split(self, x: np.ndarray) -> tuple[np.ndarray, dict[str, float], float]:
         x = np.clip(np.asarray(x, dtype=float), self.lower, self.upper)
         k = self.n_kernel
@@ -268,52 +280,26 @@ class EpisodeJob:
     follow: object = None  # time (s) -> the parameter vector at the target then, or None if unchanged
 
 
-class _Family:
-    """A candidate's knots as a ParamFamily-like object (what envs.speed.SpeedFollower needs)."""
-
-    def __init__(self, knots: tuple[float, ...], parts, transition_rate: float | None = None,
-                 deceleration_rate: float | None = None):
-        self.knots, self.parts, self.varies = knots, parts, len(knots) > 1
-        self.transition_rate, self.deceleration_rate = transition_rate, deceleration_rate
-
-    def _bracket(self, speed: float):
-        knots = self.knots
-        if speed <= knots[0]:
-            return 0, 0, 0.0
-        if speed >= knots[-1]:
-            return len(knots) - 1, len(knots) - 1, 0.0
-        hi = next(k for k, v in enumerate(knots) if v > speed)
-        return hi - 1, hi, (speed - knots[hi - 1]) / (knots[hi] - knots[hi - 1])
-
-    def vector(self, speed: float) -> np.ndarray:
-        lo, hi, w = self._bracket(speed)
-        a, b = self.parts[lo][0], self.parts[hi][0]
-        return a.copy() if lo == hi or w == 0.0 else a + w * (b - a)
-
-    def start(self, speed: float) -> tuple[dict[str, float], float]:
-        lo, hi, w = self._bracket(speed)
-        (_, oa, ha), (_, ob, hb) = self.parts[lo], self.parts[hi]
-        return {c: oa[c] + w * (ob[c] - oa[c]) for c in oa}, ha + w * (hb - ha)
-
-
 def family_jobs(space: SearchSpace, settings: EpisodeSettings, x: np.ndarray) -> list[EpisodeJob]:
-    """A family candidate's episodes: `n_initial_states` at each of the family's speeds, then one per schedule."""
+    """A family candidate's episodes: `n_initial_states` at each of the family's speeds, then one per schedule
+    from its nominal start."""
     from reflexdsl.envs.speed import SpeedFollower, SpeedSchedule
+    from reflexdsl.envs.walker import InitialState
 
     fam = settings.family
-    family = _Family(tuple(space.knots), space.split_family(x), fam.transition_rate, fam.deceleration_rate)
+    family = space.family(x, fam.transition_rate, fam.deceleration_rate)
     jobs = []
     for speed in fam.speeds:
-        offsets, height = family.start(speed)
-        for init in initial_states(settings, offsets, height, space.body):
+        start = family.start(speed)
+        for init in initial_states(settings, start["init_offsets"], start["pelvis_height_offset"], space.body):
             jobs.append(EpisodeJob(family.vector(speed), init, settings.duration_s, target_speed=float(speed)))
     for text in fam.schedules:
         schedule = SpeedSchedule.parse(text)
-        offsets, height = family.start(schedule.initial)
+        start = family.start(schedule.initial)
         follower = SpeedFollower(schedule, family)
         follower.reset()
-        jobs.append(EpisodeJob(family.vector(schedule.initial), initial_states(settings, offsets, height,
-                                                                              space.body)[0],
+        jobs.append(EpisodeJob(family.vector(schedule.initial),
+                               InitialState(start["init_offsets"], start["pelvis_height_offset"]),
                                settings.duration_s, target_speed=schedule.initial, schedule=schedule,
                                follow=follower.params_at))
     return jobs
@@ -360,8 +346,7 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
     own_speeds = any(job.target_speed is not None for job in jobs)
     speeds = [settings.target_speed if job.target_speed is None else job.target_speed for job in jobs]
     walkers.reset(envs, [job.init for job in jobs], speeds if own_speeds else settings.target_speed)
-    following = [e for e, job in enumerate(jobs) if job.follow is not None]
-    scheduled = [job.schedule is not None for job in jobs]
+    scheduled = [e for e, job in enumerate(jobs) if job.schedule is not None]
     window_targets: list[list[float]] = [[] for _ in range(n_jobs)]
     target_sum = np.zeros(n_jobs)
     n_steps = np.array([int(round(job.duration_s / dt)) for job in jobs])
@@ -402,13 +387,14 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
         if record:
             for key, value in walkers.sensors.items():
                 sensors[key][step] = value[:n_jobs].reshape(n_jobs, -1)
-        for e in following:  # a scheduled episode's parameters follow its target (the family at v*(t))
+        for e in scheduled:  # a scheduled episode's parameters follow its target (the family at v*(t))
             if stepping[e]:
-                new = jobs[e].follow(step * dt)
+                job = jobs[e]
+                new = None if job.follow is None else job.follow(step * dt)
                 if new is not None:
                     kernel.set_params(new, envs=[e])
                     walkers.set_gait(e, walkers._kernel_gait(e))
-                target_sum[e] += jobs[e].schedule.at(step * dt)
+                target_sum[e] += job.schedule.at(step * dt)
         now = walkers.step(None if residual_steps is None else residual_steps[step])[:n_jobs]
         if record:
             phases[step] = walkers.phase[:n_jobs]
@@ -435,7 +421,7 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
                 x_now = float(sensordata[e, com_x])
                 window_speeds[e].append((x_now - x_window[e]) / 1.0)
                 x_window[e] = x_now
-                if scheduled[e]:
+                if jobs[e].schedule is not None:
                     window_targets[e].append(target_sum[e] / window_steps)
             target_sum[:] = 0.0
         done = ok & (steps >= n_steps)
@@ -456,12 +442,13 @@ def run_episodes(walkers, jobs: list[EpisodeJob], settings: EpisodeSettings, kee
             mean_speed = 0.0
         n = max(int(steps[e]), 1)
         speeds = window_speeds[e]
-        speed_var = math.sqrt(np.mean([(v - target) ** 2 for v in speeds])) if speeds else target
-        speed_error = abs(mean_speed - target)
-        if scheduled[e]:  # against the window's mean target: the error of every 1-s window, then their mean
+        if job.schedule is not None:  # against the window's mean target: the error of every 1-s window, then their mean
             errors = [v - t for v, t in zip(speeds, window_targets[e], strict=True)]
             speed_error = float(np.mean(np.abs(errors))) if errors else target
             speed_var = math.sqrt(np.mean(np.square(errors))) if errors else target
+        else:
+            speed_error = abs(mean_speed - target)
+            speed_var = math.sqrt(np.mean([(v - target) ** 2 for v in speeds])) if speeds else target
         terms = {
             "fall": w.fall * (1.0 - t_end / duration_s) if not survived else 0.0,
             "speed": w.speed * speed_error,

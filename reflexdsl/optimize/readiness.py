@@ -67,9 +67,9 @@ class _Runner:
 
         self.settings = settings
         self.env = WalkEnv(mode="residual", topology=settings.topology, params=settings.params,
-                                target_speed=settings.speed, duration_s=settings.duration_s,
-                                position_noise=settings.position_noise, velocity_noise=settings.velocity_noise,
-                                random_swap=True)
+                           target_speed=settings.speed, duration_s=settings.duration_s,
+                           position_noise=settings.position_noise, velocity_noise=settings.velocity_noise,
+                           random_swap=True)
         self.k = int(self.env.action_space.shape[0])
         self.step_s = self.env.walker.control_dt * self.env.frame_skip
 

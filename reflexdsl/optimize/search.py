@@ -296,23 +296,15 @@ def _write_result(config, topo, kernel, space: SearchSpace, state: dict, validat
         "speed": config.speed,
         "init_offsets": {c: offsets[c] for c in space.offset_coordinates},
         PELVIS_HEIGHT: height,
-        "optimization": {
-            "method": "CMA-ES (cma library)", "generations": state["generation"],
-            "popsize": int(state["es"].popsize), "sigma0": config.sigma, "seed": config.seed,
-            "episode_s": config.duration_s, "initial_states": config.n_initial_states,
-            "episode_settings": config.settings.as_dict(),
-            "wall_time_s": round(state["wall_s"], 1), "best_cost": best.get("cost"),
-            "cost_terms": best.get("terms"), "objective_weights": config.settings.weights.as_dict(),
-            "start": config.init_params or "topology literals", "backend": config.backend,
-            "limits": {k: list(v) for k, v in config.limits.items()},
-            "workers": config.workers, "validated": validated,
-        },
+        "optimization": _optimization_record(config, state, validated, best, limits=True),
     }
     reflexdsl.write_params(config.out, topo, values=dict(zip(kernel.param_names, params, strict=True)), extra=extra)
 
 
-def _optimization_record(config, state: dict, validated, best: dict) -> dict:
-    return {
+def _optimization_record(config, state: dict, validated, best: dict, limits: bool = False) -> dict:
+    """The run as the output's `extra.optimization` records it (`limits`: with the --limit ranges, which a family
+    run has none of)."""
+    record = {
         "method": "CMA-ES (cma library)", "generations": state["generation"],
         "popsize": int(state["es"].popsize), "sigma0": config.sigma, "seed": config.seed,
         "episode_s": config.duration_s, "initial_states": config.n_initial_states,
@@ -320,16 +312,16 @@ def _optimization_record(config, state: dict, validated, best: dict) -> dict:
         "wall_time_s": round(state["wall_s"], 1), "best_cost": best.get("cost"),
         "cost_terms": best.get("terms"), "objective_weights": config.settings.weights.as_dict(),
         "start": config.init_params or "topology literals", "backend": config.backend,
-        "workers": config.workers, "validated": validated,
     }
+    if limits:
+        record["limits"] = {k: list(v) for k, v in config.limits.items()}
+    return {**record, "workers": config.workers, "validated": validated}
 
 
 def _write_family_result(config, topo, space: SearchSpace, state: dict, validated, best: dict) -> None:
-    from reflexdsl.lang.tools.paramfile import Knot, write_family
+    from reflexdsl.lang.tools.paramfile import write_family
 
-    knots = [Knot(speed, params, offsets, height)
-             for speed, (params, offsets, height) in zip(space.knots, space.split_family(state["best_x"]),
-                                                         strict=True)]
-    write_family(config.out, topo, knots, {"optimization": _optimization_record(config, state, validated, best)},
-                 transition_rate=config.settings.family.transition_rate,
-                 deceleration_rate=config.settings.family.deceleration_rate)
+    family = config.settings.family
+    write_family(config.out, topo, space.family(state["best_x"]).knots,
+                 {"optimization": _optimization_record(config, state, validated, best)},
+                 transition_rate=family.transition_rate, deceleration_rate=family.deceleration_rate)

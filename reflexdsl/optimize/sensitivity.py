@@ -60,7 +60,7 @@ class _Runner:
         self.settings = settings
         self.nominal = WalkEnv(**common, record=settings.gait_scores)
         self.noisy = WalkEnv(**common, position_noise=settings.position_noise,
-                                  velocity_noise=settings.velocity_noise, random_swap=True)
+                             velocity_noise=settings.velocity_noise, random_swap=True)
         self.base = self.nominal.kernel.params.copy()
         self.names = list(self.nominal.kernel.param_names)
 
