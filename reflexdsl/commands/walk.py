@@ -75,7 +75,7 @@ def run(args) -> int:
                         exit_code=1)
     schedule = _schedule(args)
     pushes, weakness = scenario_from_args(args)
-    if schedule is None:
+    if schedule is None:  # (made once scenario_from_args has checked --speed)
         from reflexdsl.envs.speed import SpeedSchedule
 
         schedule = SpeedSchedule.constant(float(args.speed))
@@ -114,8 +114,9 @@ def run(args) -> int:
             raise UserError("--zero-residual and --policy exclude each other")
         mode = "residual"
     residual = [s.strip() for s in args.residual.split(",")] if args.residual else None
-    args.observation = policy.observation if policy is not None else "standard"
-    env = _make_env(args, mode, pushes, weakness, residual, record=True, target=schedule)
+    env = make_walker_env(mode, args.topology, args.params, schedule, args.duration, pushes, weakness, residual,
+                          args.noise, record=True, render=bool(args.video), swap_legs=args.swap,
+                          observation=policy.observation if policy is not None else "standard")
     if policy is not None:
         probe = np.asarray(policy.act(np.zeros(env.observation_space.shape))).reshape(-1)
         if probe.shape != env.action_space.shape:
@@ -157,13 +158,7 @@ def run(args) -> int:
     start = _start_result(args.seed, schedule, traj, outcome, episode)
     for row in start["tracking"]:
         print(_tracking_line(row))
-    if args.speed_figure:
-        speed_figure([traj], [start], schedule, args.speed_figure, _title(args, schedule, 1))
-        print(f"wrote         {args.speed_figure}")
-    if args.json:
-        write_json_atomic(args.json, {"setting": _setting(args, schedule), "starts": [start],
-                                      "summary": _summary([start], schedule)})
-        print(f"wrote         {args.json}")
+    _write_starts(args, schedule, [traj], [start], _summary([start], schedule))
     for path in (args.sto, args.npz):
         if path:
             traj.save(path)
@@ -178,12 +173,6 @@ def run(args) -> int:
         print(format_table(metrics))
         print(f"wrote         {args.analyze}/")
     return 0 if not env.walker.error else 1
-
-
-def _make_env(args, mode, pushes, weakness, residual, record, target=None):
-    return make_walker_env(mode, args.topology, args.params, args.speed if target is None else target, args.duration,
-                           pushes, weakness, residual, args.noise, record=record, render=bool(args.video),
-                           swap_legs=args.swap, observation=getattr(args, "observation", "standard"))
 
 
 def _schedule(args):
@@ -220,7 +209,8 @@ def _start_result(seed: int, schedule, traj, outcome: dict, episode: dict) -> di
 
 def _tracking_line(row: dict) -> str:
     change = f"{row['change_s']:g} s" + (f"~{row['ramp_s']:g}" if row["ramp_s"] else "")
-    realized = "walk ended before" if row["realized"] is None else         f"{row['realized']:.3f} m/s (error {row['error']:+.3f})"
+    realized = ("walk ended before" if row["realized"] is None
+                else f"{row['realized']:.3f} m/s (error {row['error']:+.3f})")
     return f"after change {change:<8} target {row['target']:.2f} m/s at {row['at_s']:g} s: realized {realized}"
 
 
@@ -250,7 +240,8 @@ def _setting(args, schedule) -> dict:
 
 
 def _title(args, schedule, n: int) -> str:
-    return f"{Path(args.params).name if args.params else Path(args.topology).name}: {schedule.text()} m/s, {n} start"            + ("s" if n != 1 else "")
+    return (f"{Path(args.params).name if args.params else Path(args.topology).name}: {schedule.text()} m/s, {n} start"
+            + ("s" if n != 1 else ""))
 
 
 def _many_starts(args, schedule, pushes, weakness) -> int:
@@ -281,7 +272,8 @@ def _many_starts(args, schedule, pushes, weakness) -> int:
     print(f"target        {schedule.text()} m/s, {args.duration:g} s, {n} starts (seeds {args.seed}.."
           f"{args.seed + n - 1}, noise {args.noise[0]:g} rad {args.noise[1]:g} rad/s)")
     for s in starts:
-        line = f"seed {s['seed']:<6} {'fell at' if s['fell'] else 'walked '} {s['survived_s']:6.2f} s  "                f"mean speed {s['speed_m_s']:.3f} m/s"
+        line = (f"seed {s['seed']:<6} {'fell at' if s['fell'] else 'walked '} {s['survived_s']:6.2f} s  "
+                f"mean speed {s['speed_m_s']:.3f} m/s")
         if s["tracking"]:
             line += "  after changes: " + " ".join("ended" if r["error"] is None else f"{r['error']:+.3f}"
                                                   for r in s["tracking"])
@@ -296,13 +288,18 @@ def _many_starts(args, schedule, pushes, weakness) -> int:
               f"mean |error| by change " + ", ".join("–" if v is None else f"{v:.3f}"
                                                       for v in summary["mean_abs_tracking_error_by_change_m_s"])
               + " m/s")
+    _write_starts(args, schedule, trajectories, starts, summary)
+    return 0
+
+
+def _write_starts(args, schedule, trajectories, starts: list[dict], summary: dict) -> None:
+    """--speed-figure and --json of the walked starts."""
     if args.speed_figure:
-        speed_figure(trajectories, starts, schedule, args.speed_figure, _title(args, schedule, n))
+        speed_figure(trajectories, starts, schedule, args.speed_figure, _title(args, schedule, len(starts)))
         print(f"wrote         {args.speed_figure}")
     if args.json:
         write_json_atomic(args.json, {"setting": _setting(args, schedule), "starts": starts, "summary": summary})
         print(f"wrote         {args.json}")
-    return 0
 
 
 def speed_figure(trajectories, starts: list[dict], schedule, path: str, title: str) -> None:
