@@ -193,12 +193,6 @@ def _apply_recipe(args) -> None:
     args.file_hyperparameters = recipe.hyperparameters
 
 
-# RunOptions field -> the type of the flag it stands for: a recipe's value has the flag's range
-RECIPE_OPTION_TYPES = {"steps": "_count", "n_envs": "_positive", "seed": "seed", "eval_every": "_count0",
-                       "eval_episodes": "_positive", "checkpoint_every": "_count", "keep_checkpoints": "_count0",
-                       "log_every": "_count", "ray_actors": "_positive"}
-
-
 def _check_recipe(path: str, recipe, mode: str | None) -> None:
     """A --config file's values, checked as the flags and --set values they stand for are, and blamed on the file
     and the key (exit 1): run options by the flag's type, hyperparameters by HyperParameters.validate, the env by
@@ -211,10 +205,9 @@ def _check_recipe(path: str, recipe, mode: str | None) -> None:
                          "or hyperparameter it stands for", exit_code=1)
 
     for name, value in recipe.options.items():
-        kind = RECIPE_OPTION_TYPES.get(name)
-        if kind is None or value is None:
+        parse = RECIPE_OPTION_TYPES.get(name)
+        if parse is None or value is None:
             continue
-        parse = options.seed if kind == "seed" else globals()[kind]
         try:
             parse(str(value))
         except argparse.ArgumentTypeError as exc:
@@ -630,3 +623,9 @@ def _number(text: str) -> int:
     if not math.isfinite(value) or value != int(value):
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
     return int(value)
+
+
+# RunOptions field -> the type of the flag it stands for: a recipe's value has the flag's range (_check_recipe)
+RECIPE_OPTION_TYPES = {"steps": _count, "n_envs": _positive, "seed": options.seed, "eval_every": _count0,
+                       "eval_episodes": _positive, "checkpoint_every": _count, "keep_checkpoints": _count0,
+                       "log_every": _count, "ray_actors": _positive}
