@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import env as bench_env
-from .env import _env_loop, _raw_loop, _StateTap, _walker_loop
+from .env import _env_loop, _raw_loop, _walker_loop
 from .machine import describe_machine
 
 GOAL = 20.0  # our env's control steps/s over MyoAssist's (issue 25)
@@ -229,26 +229,22 @@ def shipped_params(desc, given: str | None = None):
 
 
 def _record(env, n_steps: int):
-    """The states at the start of `n_steps` control steps (resetting on a fall, as the timed loops do), the first
-    episode's walk and the falls on the way (the timed loops, deterministic, fall where this pass does)."""
+    """The states at the start of `n_steps` control steps (bench env's record_states: resetting on a fall, as the
+    timed loops do), the first episode's walk and the falls on the way (the timed loops, deterministic, fall where
+    this pass does)."""
     walker = env.walker
-    tap = _StateTap(walker.model, n_steps)
-    walker.recorder = tap
     pelvis = walker.h.body["pelvis"]
-    walk, falls = None, 0
-    try:
-        env.reset(seed=0)
-        x0 = float(walker.data.xpos[pelvis, 0])
-        while tap.count < n_steps:
-            alive = walker.control_step()
-            if walk is None and (not alive or tap.count >= n_steps):
-                walk = Walk(walker.time, float(walker.data.xpos[pelvis, 0]) - x0, not alive)
-            if not alive:
-                falls += 1
-                env.reset(seed=0)
-    finally:
-        walker.recorder = None
-    return tap.states, tap.spec, walk, falls
+    env.reset(seed=0)  # the start record_states resets to: where the walk's distance counts from
+    x0 = float(walker.data.xpos[pelvis, 0])
+    seen = {"walk": None, "falls": 0}
+
+    def watch(alive: bool, last: bool) -> None:
+        if seen["walk"] is None and (not alive or last):
+            seen["walk"] = Walk(walker.time, float(walker.data.xpos[pelvis, 0]) - x0, not alive)
+        seen["falls"] += not alive
+
+    states, spec = bench_env.record_states(env, n_steps, watch)
+    return states, spec, seen["walk"], seen["falls"]
 
 
 # ---------------------------------------------------------------------------------------------- the peer

@@ -159,15 +159,20 @@ class _StateTap:
         pass
 
 
-def record_states(env, n_steps: int):
-    """The states at the start of `n_steps` reflex control steps, resetting on a fall (as the timed loops do)."""
+def record_states(env, n_steps: int, watch=None):
+    """The states at the start of `n_steps` reflex control steps, resetting on a fall (as the timed loops do).
+    `watch(alive, last)`, if given, is called after every control step, before a fall's reset (`last`: the step
+    was the last one recorded)."""
     walker = env.walker
     tap = _StateTap(walker.model, n_steps)
     walker.recorder = tap
     try:
         env.reset(seed=0)
         while tap.count < n_steps:
-            if not walker.control_step():
+            alive = walker.control_step()
+            if watch is not None:
+                watch(alive, tap.count >= n_steps)
+            if not alive:
                 env.reset(seed=0)
     finally:
         walker.recorder = None
