@@ -15,7 +15,6 @@ start for `reflexdsl optimize --init`, recorded in its extra.provenance.
 from __future__ import annotations
 
 import argparse
-import json
 import re
 
 import mujoco
@@ -85,14 +84,11 @@ def main() -> int:
         low, high = bounds[new]
         values[new] = float(np.clip(value, low, high))
         carried.append(new)
-    out = {"format": "reflexdsl.params/1", "topology": dst_topo.name, "topology_hash": reflexdsl.structure_hash(dst_topo),
-           "params": values,
-           "extra": {"init_offsets": {}, "pelvis_height_offset": 0.0,
-                     "provenance": {"carried_from": a.source_params, "tool": "tools/carry_to_body.py",
-                                    "rename": rename, "carried": len(carried), "rescaled_length_terms": rescaled,
-                                    "ranges_source": src_range, "ranges_target": dst_range}}}
-    with open(a.out, "w") as f:
-        json.dump(out, f, indent=1)
+    reflexdsl.write_params(a.out, dst_topo, values=values, extra={
+        "init_offsets": {}, "pelvis_height_offset": 0.0,
+        "provenance": {"carried_from": a.source_params, "tool": "tools/carry_to_body.py", "rename": rename,
+                       "carried": len(carried), "rescaled_length_terms": rescaled, "ranges_source": src_range,
+                       "ranges_target": dst_range}})
     print(f"carried {len(carried)} of {len(values)} values, {len(rescaled)} length terms rescaled -> {a.out}")
     return 0
 
