@@ -148,10 +148,17 @@ class MPO:
         self.generator = torch.Generator().manual_seed(seed)
         self.clock: PhaseClock | _NoClock = NO_CLOCK
 
+    def on_device(self, tensor: torch.Tensor) -> torch.Tensor:
+        """A CPU tensor on the agent's device (on the CPU: the tensor itself, no copy)."""
+        return tensor if self.on_cpu else tensor.to(self.device)
+
     def tensor(self, array: np.ndarray) -> torch.Tensor:
         """A numpy array as a tensor on the agent's device (on the CPU: the array's own memory, no copy)."""
-        tensor = torch.from_numpy(array)
-        return tensor if self.on_cpu else tensor.to(self.device)
+        return self.on_device(torch.from_numpy(array))
+
+    def _noise(self, shape, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Standard normal noise drawn on the CPU from `generator` (default: the agent's), on the agent's device."""
+        return self.on_device(torch.randn(shape, generator=generator or self.generator))
 
     def duals(self) -> list[nn.Parameter]:
         return [self.log_temperature, self.log_penalty_temperature, self.log_alpha_mean, self.log_alpha_std]
@@ -167,22 +174,14 @@ class MPO:
         """Actions in the policy's space [-1, 1]^k (samples may leave it) for a batch of observations.
         `actor`/`generator` replace the agent's own (the "overlap" schedule acts with a snapshot of the
         actor and its own generator while a background thread updates the agent)."""
-        obs_t = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
-        if not self.on_cpu:
-            obs_t = obs_t.to(self.device)
+        obs_t = self.on_device(torch.as_tensor(np.asarray(obs), dtype=torch.float32))
         mean, std = (actor or self.actor)(self.actor_input(obs_t))
         if deterministic:
             return mean.cpu().numpy()
-        noise = torch.randn(mean.shape, generator=generator or self.generator)
-        if not self.on_cpu:
-            noise = noise.to(self.device)
-        return (mean + std * noise).cpu().numpy()
+        return (mean + std * self._noise(mean.shape, generator)).cpu().numpy()
 
     def _sample(self, mean: torch.Tensor, std: torch.Tensor, count: int) -> torch.Tensor:
-        noise = torch.randn((count, *mean.shape), generator=self.generator)
-        if not self.on_cpu:
-            noise = noise.to(self.device)
-        return mean + std * noise
+        return mean + std * self._noise((count, *mean.shape))
 
     # ---- learning
 

@@ -69,9 +69,6 @@ class EnvActor:
     def step(self, actions: np.ndarray) -> bytes:
         return pickle.dumps(self.envs.step(actions), protocol=pickle.HIGHEST_PROTOCOL)
 
-    def close(self) -> None:
-        self.envs.close()
-
 
 class RayVectorEnv(gym.vector.VectorEnv):
     """K envs on N Ray actors, one vector env per actor (see the module's docstring).
@@ -108,6 +105,7 @@ class RayVectorEnv(gym.vector.VectorEnv):
                 raise UserError(f"--ray-actors {actors}: more actors than the {n_envs} envs (--envs)",
                                 hint=f"use --ray-actors {n_envs} or fewer, or more --envs")
             self.shares = shares(n_envs, actors)
+            self._sizes = [count for _, count in self.shares]
             remote = ray.remote(num_cpus=1)(EnvActor)
             self._actors = [remote.remote(spec.to_dict(), count) for _, count in self.shares]
             spaces = self._get([actor.spaces.remote() for actor in self._actors])
@@ -143,7 +141,7 @@ class RayVectorEnv(gym.vector.VectorEnv):
         results = self._get([actor.reset.remote(s, options) for actor, s in zip(self._actors, seeds, strict=True)],
                             packed=True)
         obs = np.concatenate([r[0] for r in results])
-        return obs, merge_infos([r[1] for r in results], [count for _, count in self.shares])
+        return obs, merge_infos([r[1] for r in results], self._sizes)
 
     def step(self, actions):
         actions = np.asarray(actions)
@@ -151,11 +149,7 @@ class RayVectorEnv(gym.vector.VectorEnv):
                 for actor, (first, count) in zip(self._actors, self.shares, strict=True)]
         results = self._get(refs, packed=True)
         obs, rewards, terminated, truncated = (np.concatenate([r[i] for r in results]) for i in range(4))
-        return obs, rewards, terminated, truncated, merge_infos([r[4] for r in results],
-                                                                [count for _, count in self.shares])
-
-    def close_extras(self, **kwargs) -> None:
-        self.close()
+        return obs, rewards, terminated, truncated, merge_infos([r[4] for r in results], self._sizes)
 
     def close(self, **kwargs) -> None:
         """Kill the actors (their envs go with them) and shut Ray down if this env started it; idempotent."""

@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 
 from reflexdsl.bodyfile import BodyDescription
+from reflexdsl.fileio import write_text_atomic
 
 POST_PROCESSING_VERSION = 2
 
@@ -50,24 +51,24 @@ def mjcf_of(desc: BodyDescription, folder: Path) -> Path:
     return target
 
 
-def _versions(desc: BodyDescription) -> dict[str, str]:
-    found = {}
+def _pins(desc: BodyDescription) -> str:
+    return " ".join(f"{p}=={v}" for p, v in desc.build.packages.items())
+
+
+def _check_versions(desc: BodyDescription) -> None:
+    """BuildError unless every package of the recipe is installed at its pinned version."""
     for package, wanted in desc.build.packages.items():
         try:
-            found[package] = importlib.metadata.version(package)
+            found = importlib.metadata.version(package)
         except importlib.metadata.PackageNotFoundError:
-            found[package] = ""
-        if found[package] != wanted:
-            pins = " ".join(f"{p}=={v}" for p, v in desc.build.packages.items())
-            have = f"{package} {found[package]} is installed" if found[package] else f"{package} is not installed"
-            raise BuildError(f"body {desc.name} is built from {pins}, but {have}",
-                             ) from None
-    return found
+            found = ""
+        if found != wanted:
+            have = f"{package} {found} is installed" if found else f"{package} is not installed"
+            raise BuildError(f"body {desc.name} is built from {_pins(desc)}, but {have}")
 
 
 def install_hint(desc: BodyDescription) -> str:
-    pins = " ".join(f"{p}=={v}" for p, v in desc.build.packages.items())
-    return f"pip install --no-deps {pins} pyyaml   (or: make install)"
+    return f"pip install --no-deps {_pins(desc)} pyyaml   (or: make install)"
 
 
 def built_path(desc: BodyDescription) -> Path:
@@ -82,7 +83,7 @@ def build(desc: BodyDescription) -> Path:
     if desc.build is None:
         raise BuildError(f"{desc.name} has its own MJCF file; nothing to build")
     try:
-        _versions(desc)
+        _check_versions(desc)
     except BuildError as exc:
         raise BuildError(f"{exc}; install them with: {install_hint(desc)}") from None
     if desc.build.recipe != "assist_sim":
@@ -134,7 +135,4 @@ def _post_process(desc: BodyDescription, raw: Path, target: Path) -> None:
         sensor.objtype = mujoco.mjtObj.mjOBJ_JOINT
         sensor.objname = dof
     spec.compile()
-    text = spec.to_xml()
-    tmp = target.with_name(f".{target.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(target)
+    write_text_atomic(target, spec.to_xml())

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import difflib
 import math
-import numbers
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +21,14 @@ import numpy as np
 
 from reflexdsl.bodyfile import load_body_description
 from reflexdsl.limits import MAX_DT_S as MAX_CONTROL_DT
-from reflexdsl.limits import MAX_DURATION_S, MAX_POSITION_NOISE, MAX_VELOCITY_NOISE
+from reflexdsl.limits import (
+    MAX_DURATION_S,
+    MAX_POSITION_NOISE,
+    MAX_STRENGTH,
+    MAX_VELOCITY_NOISE,
+    finite,
+    number,
+)
 from reflexdsl.limits import MIN_DT_S as MIN_CONTROL_DT
 from reflexdsl.resources import DEFAULT_TOPOLOGY, TOPOLOGIES
 
@@ -96,20 +102,13 @@ def _real(lo=None, hi=None, *, lo_open=False, optional=False):
     def check(name, value):
         if value is None and optional:
             return
-        if not isinstance(value, numbers.Real) or isinstance(value, bool) or not math.isfinite(value):
-            raise ValueError(f"{name} must be a finite number, got {value!r}")
-        if lo is not None and (value <= lo if lo_open else value < lo):
-            raise ValueError(f"{name} must be {'>' if lo_open else '>='} {lo:g}, got {value!r}")
-        if hi is not None and value > hi:
-            raise ValueError(f"{name} must be <= {hi:g}, got {value!r}")
+        number(name, value, lo, hi, lo_open=lo_open)
     return check
 
 
 def _whole(lo, hi):
     def check(name, value):
-        if not isinstance(value, numbers.Integral) or isinstance(value, bool | np.bool_):
-            raise ValueError(f"{name} must be a whole number, got {value!r}")
-        if not lo <= value <= hi:
+        if not lo <= number(name, value, whole=True) <= hi:
             raise ValueError(f"{name} must be a whole number in [{lo}, {hi}], got {value!r}")
     return check
 
@@ -171,7 +170,8 @@ ARGUMENT_CHECKS = {
     "duration_s": _real(0, MAX_DURATION_S, lo_open=True), "control_dt": _real(MIN_CONTROL_DT, MAX_CONTROL_DT),
     "frame_skip": _whole(1, MAX_FRAME_SKIP), "residual": _names, "reward": _mapping(_real(), "number"),
     "position_noise": _real(0, MAX_POSITION_NOISE), "velocity_noise": _real(0, MAX_VELOCITY_NOISE),
-    "random_swap": _flag, "pushes": _pushes, "weakness": _mapping(_real(0, 2, lo_open=True), "scale in (0, 2]"),
+    "random_swap": _flag, "pushes": _pushes,
+    "weakness": _mapping(_real(0, MAX_STRENGTH, lo_open=True), f"scale in (0, {MAX_STRENGTH:g}]"),
     "record": _flag, "render_mode": _render_mode, "render_size": _render_size,
     "init_offsets": _mapping(_real(-math.pi, math.pi), "radians in [-pi, pi]"),
     "pelvis_height_offset": _real(-0.5, 0.5, optional=True), "swap_legs": _flag, "randomize": _randomize,
@@ -211,7 +211,7 @@ def check_mode(mode) -> None:
 
 
 def check_target_speed(target_speed) -> None:
-    if not (isinstance(target_speed, numbers.Real) and target_speed > 0 and math.isfinite(target_speed)):
+    if not (finite(target_speed) and target_speed > 0):
         raise ValueError(f"target speed must be a positive number of m/s, got {target_speed}")
 
 
@@ -262,12 +262,12 @@ def speed_draw_of(speed_range, speed_changes, duration_s: float, schedule: Speed
     return draw
 
 
-def drawn_start(family, schedule: SpeedSchedule, nominal: np.ndarray, position_noise: float, velocity_noise: float,
-                init_offsets: dict[str, float] | None, pelvis_height_offset: float | None,
-                swap_legs: bool) -> tuple[np.ndarray, InitialState]:
-    """(kernel parameters, initial state) of an episode whose target `schedule` was drawn: the parameter file's
-    at its starting speed (a family's interpolated there; `nominal` without a file), as an env built with that
-    target starts."""
+def target_start(family, schedule: SpeedSchedule, nominal: np.ndarray, position_noise: float,
+                 velocity_noise: float, init_offsets: dict[str, float] | None, pelvis_height_offset: float | None,
+                 swap_legs: bool) -> tuple[np.ndarray, InitialState]:
+    """(kernel parameters, initial state) of an episode whose target is `schedule` (given, or drawn at the reset):
+    the parameter file's at its starting speed (a family's interpolated there; `nominal` without a file), as an env
+    built with that target starts."""
     speed = schedule.initial
     params = family.vector(speed) if family is not None else nominal
     extra = family.extra_at(speed) if family is not None else {}
@@ -436,7 +436,7 @@ class WalkEnv(gym.Env):
         self.walker = Walker(self.kernel if mode != "direct" else None, control_dt=control_dt, weakness=weakness,
                              pushes=pushes or [], gait=GaitThresholds.from_mapping(dict(self.kernel.gait)),
                              model=self.body)
-        self.init = episode_start(extra, position_noise, velocity_noise, init_offsets, pelvis_height_offset, swap_legs)
+        self.init = episode_start(extra, *self._start_arguments)
         self.random_swap = random_swap
         # training-only scenario randomization (envs/randomization.py): drawn per episode on top of these
         self.randomization = Randomization.from_mapping(randomize, self.body.muscle_names) \
@@ -494,7 +494,7 @@ class WalkEnv(gym.Env):
         self.speed_schedule = schedule
         self.target_speed = float(schedule.initial)
         self.follower = SpeedFollower(schedule, self.family)
-        params, init = drawn_start(self.family, schedule, self._nominal_params, *self._start_arguments)
+        params, init = target_start(self.family, schedule, self._nominal_params, *self._start_arguments)
         self._start_params = params if self.follower.active else None
         self.kernel.params = params
         self.param_extra = self.family.extra_at(self.target_speed) if self.family is not None else {}
@@ -543,11 +543,12 @@ class WalkEnv(gym.Env):
         return obs, reward, terminated, truncated, info
 
     def _follow_target(self) -> None:
-        """Before a control step: the target in force, and the family's parameters at it."""
+        """Before a control step: the target in force, and the family's parameters at it (direct mode has no
+        controller to give them: its gait thresholds stay the start's, as in the vector env)."""
         w = self.walker
         w.target_speed = self.speed_schedule.at(w.time)
         params = self.follower.params_at(w.time)
-        if params is not None:
+        if params is not None and self.mode != "direct":
             w.set_controller_params(params)
 
     def current_target(self) -> float:

@@ -79,7 +79,6 @@ class Body:
         self.model = m = model
         self.legs = desc.legs
         self.muscle_names = desc.muscle_names()
-        self.muscle_stems = desc.muscles
         self.n_muscles = len(self.muscle_names)
         self.coordinates = desc.coordinates()
         self.leg_dofs = desc.leg_coordinates()

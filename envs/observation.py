@@ -16,6 +16,7 @@ Two layouts (the env's `observation` argument):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 STANDARD, SPEED = "standard", "speed"
 LAYOUTS = (STANDARD, SPEED)
@@ -31,7 +32,7 @@ def check_layout(name, value) -> None:
 @dataclass(frozen=True)
 class ObservationLayout:
     """(block, size) in observation order, for a body of `n_muscles` muscles and `n_coordinates` coordinates, in
-    the layout `kind` (LAYOUTS)."""
+    the layout `kind` (LAYOUTS). Its blocks and size are computed once (the env reads them every step)."""
 
     n_muscles: int
     n_coordinates: int
@@ -40,7 +41,7 @@ class ObservationLayout:
     def __post_init__(self) -> None:
         check_layout("the observation layout", self.kind)
 
-    @property
+    @cached_property
     def blocks_and_sizes(self) -> tuple[tuple[str, int], ...]:
         m, c = self.n_muscles, self.n_coordinates
         standard = (("fiber_length", m), ("fiber_velocity", m), ("muscle_force", m), ("excitation", m),
@@ -48,7 +49,7 @@ class ObservationLayout:
                     ("dof_position", c), ("dof_velocity", c), ("activation", m))
         return standard + SPEED_BLOCKS if self.kind == SPEED else standard
 
-    @property
+    @cached_property
     def blocks(self) -> dict[str, slice]:
         """Block name -> its slice (e.g. "dof_position" -> slice(85, 94) for 18 muscles and 9 coordinates)."""
         blocks, start = {}, 0
@@ -57,7 +58,7 @@ class ObservationLayout:
             start += size
         return blocks
 
-    @property
+    @cached_property
     def dim(self) -> int:
         return sum(size for _, size in self.blocks_and_sizes)
 

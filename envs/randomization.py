@@ -16,11 +16,11 @@ episode gets one backward torso push of `push_duration_s` at a uniform time in `
 from __future__ import annotations
 
 import difflib
-import math
-import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from reflexdsl.limits import number
 
 from .walker import Push
 
@@ -29,8 +29,7 @@ MAX_PUSH_N = 1000.0
 
 
 def _number(where: str, value, lo: float, hi: float) -> float:
-    if not isinstance(value, numbers.Real) or isinstance(value, bool) or not math.isfinite(value):
-        raise ValueError(f"randomize: {where} must be a finite number, got {value!r}")
+    number(f"randomize: {where}", value)
     if not lo <= value <= hi:
         raise ValueError(f"randomize: {where} must be in [{lo:g}, {hi:g}], got {value!r}")
     return float(value)
@@ -45,11 +44,11 @@ def _range(where: str, value, lo: float, hi: float) -> tuple[float, float]:
     return low, high
 
 
-def _muscles(name: str, muscles: tuple[str, ...], legs: tuple[str, ...] = ("r", "l")) -> tuple[str, ...]:
+def _muscles(name: str, muscles: tuple[str, ...]) -> tuple[str, ...]:
     """The muscles a name selects: one muscle, or a stem naming it on both legs."""
     if name in muscles:
         return (name,)
-    both = tuple(f"{name}_{leg}" for leg in legs)
+    both = (f"{name}_r", f"{name}_l")
     if all(m in muscles for m in both):
         return both
     stems = sorted({m.rsplit("_", 1)[0] for m in muscles})

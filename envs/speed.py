@@ -17,8 +17,9 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
+from functools import cached_property
 
-from reflexdsl.limits import MAX_SPEED_M_S
+from reflexdsl.limits import MAX_SPEED_M_S, finite
 
 _TOLERANCE_S = 1e-9  # a change at 10 s applies from the control step at 10 s, not one step late
 _ENTRY = re.compile(r"^\s*([^@~\s]+)\s*(?:@\s*([^@~\s]+)\s*(?:~\s*([^@~\s]+)\s*)?)?$")
@@ -79,7 +80,7 @@ class SpeedSchedule:
             return cls.parse(value)
         return cls.constant(value)
 
-    @property
+    @cached_property  # read every env step
     def is_constant(self) -> bool:
         return all(c.speed == self.changes[0].speed for c in self.changes)
 
@@ -150,7 +151,7 @@ def schedule_problem(changes) -> str | None:
         return "a speed schedule is a non-empty tuple of SpeedChange"
     for k, c in enumerate(changes, start=1):
         for value in (c.start_s, c.speed, c.ramp_s):
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            if not (isinstance(value, int | float) and finite(value)):
                 return f"speed profile entry {k}: {value!r} is not a finite number"
         if not 0 < c.speed <= MAX_SPEED_M_S:
             return f"speed profile entry {k}: the speed {c.speed:g} m/s is outside (0, {MAX_SPEED_M_S:g}]"
@@ -175,18 +176,11 @@ MIN_SEGMENT_S = 0.5  # the mean time between drawn changes
 _SPEED_DIGITS, _TIME_DIGITS = 4, 3  # drawn speeds and times are rounded (the schedule's text() then is exact)
 
 
-def _finite(v) -> bool:
-    try:
-        return math.isfinite(v)
-    except OverflowError:  # an integer beyond any float
-        return False
-
-
 def _pair(name: str, value, lo: float, hi: float, unit: str, lo_open: bool = False) -> tuple[float, float]:
     if not isinstance(value, list | tuple) or len(value) != 2:
         raise ValueError(f"{name} must be [low, high] in {unit}, got {value!r}")
     for v in value:
-        if isinstance(v, bool) or not isinstance(v, int | float) or not _finite(v):
+        if not (isinstance(v, int | float) and finite(v)):
             raise ValueError(f"{name} must be [low, high], two finite numbers of {unit}, got {value!r}")
     low, high = float(value[0]), float(value[1])
     if not ((lo < low) if lo_open else (lo <= low)) or not low <= high <= hi:

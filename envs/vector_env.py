@@ -55,13 +55,12 @@ from .env import (
     default_controller,
     direct_input,
     draw_episode,
-    drawn_start,
-    episode_start,
     observe,
     residual_names_of,
     reward_action_dim,
     speed_draw_of,
     target_schedule,
+    target_start,
 )
 from .gait_phase import GaitThresholds
 from .model import Body, body_of
@@ -192,12 +191,9 @@ class WalkVectorEnv(VectorEnv):
             family = self._params_of(s["params"])
             check_schedule(schedule, family, float(s["duration_s"]))
             draw = speed_draw_of(s["speed_range"], s["speed_changes"], float(s["duration_s"]), schedule, family)
-            params = family.vector(schedule.initial) if family is not None else self._nominal
-            extra = family.extra_at(schedule.initial) if family is not None else {}
+            params, init = self._start(family, schedule, s)
             return _EnvSettings(
-                settings=dict(s), params=params, schedule=schedule, family=family,
-                init=episode_start(extra, s["position_noise"], s["velocity_noise"], s["init_offsets"],
-                                   s["pelvis_height_offset"], s["swap_legs"]),
+                settings=dict(s), params=params, schedule=schedule, family=family, init=init,
                 target_speed=float(schedule.initial),
                 max_steps=int(round(float(s["duration_s"]) / (self.control_dt * self.frame_skip))),
                 weights=RewardWeights.from_mapping(s["reward"] or {}), random_swap=s["random_swap"],
@@ -312,11 +308,15 @@ class WalkVectorEnv(VectorEnv):
         self._running |= mask
         self._autoreset &= ~mask
 
+    def _start(self, family, schedule: SpeedSchedule, s: dict[str, Any]) -> tuple[np.ndarray, InitialState]:
+        """(kernel parameters, initial state) of an env of settings `s` whose target is `schedule` (envs/env.py
+        `target_start`)."""
+        return target_start(family, schedule, self._nominal, s["position_noise"], s["velocity_noise"],
+                            s["init_offsets"], s["pelvis_height_offset"], s["swap_legs"])
+
     def _drawn(self, env: _EnvSettings, schedule: SpeedSchedule) -> _EnvSettings:
-        """Env settings `env` for an episode whose target `schedule` was drawn (envs/env.py `drawn_start`)."""
-        s = env.settings
-        params, init = drawn_start(env.family, schedule, self._nominal, s["position_noise"], s["velocity_noise"],
-                                   s["init_offsets"], s["pelvis_height_offset"], s["swap_legs"])
+        """Env settings `env` for an episode whose target `schedule` was drawn."""
+        params, init = self._start(env.family, schedule, env.settings)
         return dataclasses.replace(env, params=params, init=init, schedule=schedule,
                                    target_speed=float(schedule.initial))
 

@@ -216,6 +216,7 @@ class Walker:
         self.phase = np.zeros((1, 2), dtype=np.int64)
         self.excitation = np.zeros(n)
         self.prev_excitation = np.zeros(n)
+        self._ctrl = self.data.ctrl[:n]  # the muscles' controls, a view for the control step
         self.foot_force = np.zeros((2, 2))
         self.push_active = False
         self.time = 0.0
@@ -290,7 +291,7 @@ class Walker:
                 self.error = f"{exc} at t = {self.time:.3f} s"
                 return False
             self.excitation[:] = u[0]
-        d.ctrl[:self.h.n_muscles] = self.excitation
+        self._ctrl[:] = self.excitation
         self._apply_pushes()
         if self.recorder is not None:
             self.recorder.record(self, residual)

@@ -207,6 +207,28 @@ def test_the_vector_env_follows_the_schedule_as_the_env(make_env):
     assert np.allclose(venv.kernel.params[1], env.family.vector(1.0), atol=0, rtol=0)
 
 
+def test_direct_mode_on_a_family_under_a_schedule_steps_as_the_vector_env(make_env, topology_path):
+    """Direct mode has no controller to put on the family's parameters: the env follows the target (the speed
+    layout's entries) without touching the walker's missing kernel, as the vector env does, bit for bit."""
+    from gymnasium.vector import AutoresetMode
+
+    from reflexdsl.envs import make_vector
+
+    common = dict(params=FAMILY, target_speed="0.8@0,1.2@0.1~0.2", duration_s=0.5, observation="speed")
+    env = make_env("direct", **common)
+    venv = make_vector("direct", 1, topology=topology_path, autoreset_mode=AutoresetMode.DISABLED, **common)
+    obs, _ = env.reset(seed=4)
+    vobs, _ = venv.reset(seed=[4])
+    assert (vobs[0] == obs).all()
+    action = np.full(env.action_space.shape, 0.05)
+    for _ in range(16):
+        obs, reward, terminated, truncated, _ = env.step(action)
+        vobs, vrewards, vterminated, _, _ = venv.step(action[None])
+        assert (vobs[0] == obs).all() and vrewards[0] == reward and vterminated[0] == terminated
+        if terminated or truncated:
+            break
+
+
 def test_family_files_are_checked(tmp_path):
     import reflexdsl
     from reflexdsl.lang.tools.paramfile import read_family
