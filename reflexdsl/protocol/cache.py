@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from reflexdsl.errors import UserError
-from reflexdsl.fileio import MiB, remove_stale_temporaries, write_text_atomic
+from reflexdsl.fileio import MiB, read_input, remove_stale_temporaries, write_text_atomic
 from reflexdsl.limits import MAX_REALIZED_SPEED_M_S, finite
 from reflexdsl.trajectory import Trajectory
 
@@ -159,16 +159,17 @@ def _sha256(data: bytes) -> str:
 
 
 def _parse(key: str, path: Path) -> dict:
+    if not path.exists():
+        raise DamagedRecord(key, f"{path.name} is missing (its trajectory is there)")
+    try:  # a FIFO, a folder or a large file is refused unread
+        data = read_input(path, "record", MAX_RECORD_BYTES)
+    except UserError:
+        raise DamagedRecord(key, f"{path.name} is not a record file of at most {MAX_RECORD_BYTES >> 20} MiB") from None
     try:
-        info = path.stat()
-        if not path.is_file() or info.st_size > MAX_RECORD_BYTES:
-            raise DamagedRecord(key, f"{path.name} is not a record file of at most {MAX_RECORD_BYTES >> 20} MiB")
-        return json.loads(path.read_bytes().decode("utf-8"))
-    except FileNotFoundError:
-        raise DamagedRecord(key, f"{path.name} is missing (its trajectory is there)") from None
+        return json.loads(data.decode("utf-8"))
     except RecursionError:
         raise DamagedRecord(key, f"{path.name} is nested too deeply") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
+    except ValueError as exc:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
         raise DamagedRecord(key, f"{path.name} does not parse ({type(exc).__name__}: {str(exc)[:200]})") from None
 
 
@@ -285,12 +286,10 @@ def _check_trajectory(key: str, path: Path, record: dict) -> None:
     def bad(reason: str) -> DamagedRecord:
         return DamagedRecord(key, reason)
 
-    try:
-        if not path.is_file() or path.stat().st_size > MAX_TRAJECTORY_BYTES:
-            raise bad(f"{path.name} is missing or not a trajectory file")
-        data = path.read_bytes()
-    except OSError as exc:
-        raise bad(f"{path.name} cannot be read ({exc.strerror or exc})") from None
+    try:  # a FIFO, a folder or a large file is refused unread
+        data = read_input(path, "trajectory", MAX_TRAJECTORY_BYTES)
+    except UserError:
+        raise bad(f"{path.name} is missing or not a trajectory file") from None
     if _sha256(data) != record["trajectory_sha256"]:
         raise bad(f"{path.name} is not the trajectory its record was written with (digest)")
     try:
