@@ -8,12 +8,22 @@
       config.json          the training recipe (`reflexdsl train --config`); its env.params names the copy
       summary.json, eval.csv  what was measured
 
-bundle.json:
+bundle.json of a residual policy (the walker's reflex controller, modulated):
 
-    {"format": "reflexdsl.policy-bundle/1", "checkpoint": "policy.ckpt",
+    {"format": "reflexdsl.policy-bundle/1", "mode": "residual", "checkpoint": "policy.ckpt",
      "nominal": "nominal.params.json", "nominal_sha256": HEX,
      "topology": "topologies/h0918_rs2.reflex", "topology_hash": HEX,
      "residual": {"slots": ["sw.hamstrings.KL", ...], "scale": 0.5}}
+
+and of a policy on the muscles themselves (E2E-RL `direct`, DEP-RL `dep`): no reflex controller runs, so there is
+no nominal and no residual; the topology still sets the walker's body (its muscles) and the gait thresholds its
+state machine detects phases by, and those thresholds (not in the structure hash) are recorded and checked:
+
+    {"format": "reflexdsl.policy-bundle/1", "mode": "dep", "checkpoint": "policy.ckpt",
+     "topology": "topologies/h0918_rs2.reflex", "topology_hash": HEX,
+     "gait": {"stance_load_threshold": 0.3, ...}}
+
+A manifest without "mode" is a residual bundle (the format's first bundles).
 
 The topology is named, not copied: every tunable value the policy's controller uses is in the nominal copy, and
 what the values mean (pathways, parameter names, bounds, delays: the structure hash, lang/model/fingerprint.py)
@@ -50,20 +60,27 @@ class BundleError(CheckpointError):
     """A bundle whose manifest, nominal copy or topology does not match (a bad input file: exit 1)."""
 
 
+MODES = ("residual", "direct", "dep")  # the walker modes a bundle holds a policy of
+MUSCLE_MODES = ("direct", "dep")  # those without a reflex controller: no nominal, no residual
+
+
 @dataclass(frozen=True)
 class Bundle:
     folder: Path
     checkpoint: str
-    nominal: str
-    nominal_sha256: str
     topology: str
     topology_hash: str
-    residual_slots: tuple[str, ...]
-    residual_scale: float
+    mode: str = "residual"
+    nominal: str | None = None  # residual bundles only
+    nominal_sha256: str | None = None
+    residual_slots: tuple[str, ...] | None = None
+    residual_scale: float | None = None
+    gait: tuple[tuple[str, float], ...] | None = None  # muscle bundles only: the topology's gait thresholds
 
     @property
-    def nominal_path(self) -> Path:
-        return self.folder / self.nominal
+    def nominal_path(self) -> Path | None:
+        """The nominal copy the policy runs on; None for a policy on the muscles (it runs on none)."""
+        return self.folder / self.nominal if self.nominal is not None else None
 
     @property
     def checkpoint_path(self) -> Path:
@@ -103,6 +120,15 @@ class Bundle:
                 hint=f"restore the topology the policy was trained on (`git log -- {self.topology}`), or retrain: "
                      f"reflexdsl train --config {self.folder / 'config.json'} --out RUN")
         kernel = reflexdsl.compile(topo)
+        if self.mode in MUSCLE_MODES:
+            gait = gait_of(kernel)
+            if gait != self.gait:
+                changed = ", ".join(f"{k} {dict(self.gait or ()).get(k)} -> {v}" for k, v in gait
+                                    if dict(self.gait or ()).get(k) != v) or "its names"
+                raise BundleError(
+                    f"{path} sets other gait thresholds than the ones the policy in {self.folder} was trained "
+                    f"with ({changed})", hint="restore the topology's gait block, or retrain")
+            return path
         slots, scale = tuple(kernel.residual_params), float(kernel.residual_scale)
         if slots != self.residual_slots or scale != self.residual_scale:
             raise BundleError(
@@ -144,15 +170,39 @@ def read_bundle(folder: str | Path) -> Bundle:
         raise bad("is not a JSON object")
     if doc.get("format") != FORMAT:
         raise bad(f"format must be {FORMAT!r}, got {doc.get('format')!r}")
-    fields: dict[str, Any] = {}
-    for key in ("checkpoint", "nominal", "nominal_sha256", "topology", "topology_hash"):
+    mode = doc.get("mode", "residual")
+    if mode not in MODES:
+        raise bad(f"mode must be one of {', '.join(MODES)}, got {shown(mode)}")
+    muscles = mode in MUSCLE_MODES
+    fields: dict[str, Any] = {"mode": mode}
+    for key in ("checkpoint", "topology", "topology_hash") + (() if muscles else ("nominal", "nominal_sha256")):
         value = doc.get(key)
         if not isinstance(value, str) or not value:
-            raise bad(f"{key} must be a non-empty string, got {value!r}")
+            raise bad(f"{key} must be a non-empty string, got {shown(value)}")
         fields[key] = value
     for key in ("checkpoint", "nominal"):
-        if Path(fields[key]).name != fields[key]:
+        if key in fields and Path(fields[key]).name != fields[key]:
             raise bad(f"{key} must name a file of the bundle folder, got {fields[key]!r}")
+    if muscles:
+        extra = sorted(k for k in ("nominal", "nominal_sha256", "residual") if doc.get(k) is not None)
+        if extra:
+            raise bad(f"a {mode} policy runs on the muscles, without a reflex controller: {', '.join(extra)} "
+                      f"must be absent")
+        gait = doc.get("gait")
+        if not isinstance(gait, dict) or not gait or not all(isinstance(k, str) and finite(v)
+                                                              for k, v in gait.items()):
+            raise bad("gait must be an object of the topology's gait thresholds (finite numbers)")
+        bundle = Bundle(folder, gait=tuple(sorted((k, float(v)) for k, v in gait.items())), **fields)
+    else:
+        bundle = _residual_bundle(folder, doc, fields, bad)
+    if not bundle.checkpoint_path.is_file():
+        raise bad(f"its checkpoint {bundle.checkpoint} is not in {folder}")
+    return bundle
+
+
+def _residual_bundle(folder: Path, doc: dict, fields: dict[str, Any], bad) -> Bundle:
+    """A residual bundle's slots and scale, and its nominal copy checked: there, the file the policy was trained
+    on (sha256), written for the recorded structure."""
     residual = doc.get("residual")
     if not isinstance(residual, dict):
         raise bad("residual must be an object with slots and scale")
@@ -178,31 +228,43 @@ def read_bundle(folder: str | Path) -> Bundle:
     if recorded != bundle.topology_hash:
         raise bad(f"{nominal} was written for topology_hash {str(recorded)[:12]}…, the manifest records "
                   f"{bundle.topology_hash[:12]}…")
-    if not bundle.checkpoint_path.is_file():
-        raise bad(f"its checkpoint {bundle.checkpoint} is not in {folder}")
     return bundle
 
 
-def write_bundle(folder: str | Path, params: str | Path, topology: str | Path, *, topology_name: str | None = None,
-                 checkpoint: str = CHECKPOINT) -> Bundle:
-    """Make `folder` (holding `checkpoint`) a bundle: copy `params` in as nominal.params.json and write the
-    manifest for `topology` (recorded as `topology_name`, default the path as given). The parameter file must be
-    valid for the topology (ReflexError otherwise). Returns the bundle, read back."""
+def gait_of(kernel) -> tuple[tuple[str, float], ...]:
+    """A kernel's gait thresholds, sorted by name: what a muscle bundle records of its topology."""
+    return tuple(sorted((str(k), float(v)) for k, v in dict(kernel.gait).items()))
+
+
+def write_bundle(folder: str | Path, params: str | Path | None, topology: str | Path, *,
+                 topology_name: str | None = None, checkpoint: str = CHECKPOINT, mode: str = "residual") -> Bundle:
+    """Make `folder` (holding `checkpoint`) a bundle of a `mode` policy and write the manifest for `topology`
+    (recorded as `topology_name`, default the path as given). A residual policy's `params` is copied in as
+    nominal.params.json and must be valid for the topology (ReflexError otherwise); a policy on the muscles
+    (direct, dep) runs on no parameter file, so `params` must be None. Returns the bundle, read back."""
     import reflexdsl
     from reflexdsl.fileio import write_json_atomic
     from reflexdsl.lang.api import structure_hash
 
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if (params is None) != (mode in MUSCLE_MODES):
+        raise ValueError("a residual bundle needs its nominal parameter file; a direct or dep bundle has none")
     folder = Path(folder)
     topo = reflexdsl.load(topology)
-    reflexdsl.read_params(params, topo)  # E701-E705 for a file of another topology or structure
     kernel = reflexdsl.compile(topo)
-    target = folder / NOMINAL
-    if Path(params).resolve() != target.resolve():
-        shutil.copyfile(params, target)
-    write_json_atomic(folder / MANIFEST, {
-        "format": FORMAT, "checkpoint": checkpoint, "nominal": NOMINAL, "nominal_sha256": sha256_file(target),
-        "topology": str(topology_name or topology), "topology_hash": structure_hash(topo),
-        "residual": {"slots": list(kernel.residual_params), "scale": float(kernel.residual_scale)}})
+    manifest = {"format": FORMAT, "mode": mode, "checkpoint": checkpoint, "topology": str(topology_name or topology),
+                "topology_hash": structure_hash(topo)}
+    if mode in MUSCLE_MODES:
+        manifest["gait"] = dict(gait_of(kernel))
+    else:
+        reflexdsl.read_params(params, topo)  # E701-E705 for a file of another topology or structure
+        target = folder / NOMINAL
+        if Path(params).resolve() != target.resolve():
+            shutil.copyfile(params, target)
+        manifest.update({"nominal": NOMINAL, "nominal_sha256": sha256_file(target),
+                         "residual": {"slots": list(kernel.residual_params), "scale": float(kernel.residual_scale)}})
+    write_json_atomic(folder / MANIFEST, manifest)
     return read_bundle(folder)
 
 
@@ -223,6 +285,10 @@ def policy_params(policy, path: str, topology: str | Path | None, params: str | 
             raise UserError(f"{params}: the policy's parameter file is not here",
                             hint="run from the directory it was trained in, or give --params", exit_code=1)
         return params
+    if bundle is not None and bundle.nominal is None:
+        print(f"note: {path} is a {bundle.mode} policy on the muscles; it runs no reflex controller and ignores "
+              f"{params}", file=sys.stderr)
+        return None
     if bundle is not None and Path(params).is_file() and sha256_file(Path(params)) != bundle.nominal_sha256:
         print(f"note: {params} is not the nominal {path} was trained on ({bundle.nominal_path}); the policy runs "
               f"on {params} as asked", file=sys.stderr)

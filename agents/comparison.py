@@ -88,6 +88,18 @@ def compare_with_nominal(policy, env: gym.Env | gym.vector.VectorEnv, seeds: Seq
     return episodes, {name: summarize(runs) for name, runs in rows.items()}
 
 
+def score_policy(policy, env: gym.Env | gym.vector.VectorEnv, seeds: Sequence[int],
+                 target: float) -> tuple[list[dict], dict]:
+    """Each seed's episode with the policy's deterministic action alone, for a policy on the muscles (E2E-RL,
+    DEP-RL: there is no reflex controller to set a = 0 on): (episodes [{"seed", "policy": {...}}], summary
+    {"policy": {...}}), as `compare_with_nominal` gives them without the nominal's half."""
+    if isinstance(env, gym.vector.VectorEnv):
+        rows = score_batched(env, [(seed, policy.act_rows) for seed in seeds], target)
+    else:
+        rows = score_episodes(env, policy.act, seeds, target)
+    return [{"seed": seed, "policy": row} for seed, row in zip(seeds, rows, strict=True)], {"policy": summarize(rows)}
+
+
 def policy_wins(summary: dict) -> list[str]:
     """Where the policy beats a = 0 on average: "return", "speed error", "survival" (in that order)."""
     p, n = summary["policy"], summary["nominal"]
@@ -96,18 +108,24 @@ def policy_wins(summary: dict) -> list[str]:
                                    ("survival", p["survived"] > n["survived"])) if won]
 
 
-def qualifies(policy: dict, nominal: dict) -> bool:
-    """A checkpoint may be chosen when it survives every start and earns more reward than a = 0 (summaries)."""
-    return policy["survived"] == policy["episodes"] and policy["return"] > nominal["return"]
+def qualifies(policy: dict, nominal: dict | None) -> bool:
+    """A checkpoint may be chosen when it survives every start and earns more reward than a = 0 (summaries);
+    a policy on the muscles (`nominal` None: it has no a = 0) when it survives every start."""
+    survives = policy["survived"] == policy["episodes"]
+    return survives and (nominal is None or policy["return"] > nominal["return"])
 
 
 def score_checkpoints(checkpoints: Iterable[tuple[int, object]], load: Callable[[object], object], env: gym.Env,
-                      seeds: Sequence[int], target: float, nominal: list[dict]) -> Iterator[dict]:
-    """Each (step, path) checkpoint's summary on the seeds against a = 0's episodes `nominal`, one row at a time
-    (a checkpoint takes seconds): {"step", "checkpoint", "qualifies", **summary}."""
-    reference = summarize(nominal)
+                      seeds: Sequence[int], target: float, nominal: list[dict] | None) -> Iterator[dict]:
+    """Each (step, path) checkpoint's summary on the seeds against a = 0's episodes `nominal` (None for a run on
+    the muscles: the policy alone), one row at a time (a checkpoint takes seconds):
+    {"step", "checkpoint", "qualifies", **summary}."""
+    reference = summarize(nominal) if nominal is not None else None
     for step, path in checkpoints:
-        _, summary = compare_with_nominal(load(path), env, seeds, target, nominal=nominal)
+        if nominal is None:
+            _, summary = score_policy(load(path), env, seeds, target)
+        else:
+            _, summary = compare_with_nominal(load(path), env, seeds, target, nominal=nominal)
         p = summary["policy"]
         yield {"step": step, "checkpoint": str(path), "qualifies": qualifies(p, reference), **p}
 

@@ -171,13 +171,17 @@ def load_policy(path: str | Path) -> Policy:
 
 
 def bundle_spec(bundle: Bundle, spec: EnvSpec) -> EnvSpec:
-    """The env spec a bundle's checkpoint runs in: the bundle's topology (checked) and nominal copy."""
+    """The env spec a bundle's checkpoint runs in: the bundle's topology (checked) and nominal copy (none for a
+    policy on the muscles)."""
     import dataclasses
 
-    if spec.mode not in ("residual", "direct", "dep"):
-        raise CheckpointError(f"{bundle.folder}: a bundle holds a walker policy, this one is a {spec.mode!r} policy")
+    if spec.mode != bundle.mode:
+        raise CheckpointError(f"{bundle.folder}: the bundle holds a {bundle.mode} policy, its checkpoint a "
+                              f"{spec.mode!r} one", hint="a policy folder is written by tools/ship_policy.py; "
+                                                         "do not edit its files")
     topology = bundle.check_topology()
-    return dataclasses.replace(spec, topology=str(topology), params=str(bundle.nominal_path))
+    nominal = bundle.nominal_path
+    return dataclasses.replace(spec, topology=str(topology), params=None if nominal is None else str(nominal))
 
 
 MAX_DIM = 100_000  # observations or actions: far beyond any env here

@@ -1,11 +1,15 @@
 """`reflexdsl evaluate`: a trained residual policy against the nominal reflex controller (a = 0), episode by
-episode from the same initial states, scored by the same reward."""
+episode from the same initial states, scored by the same reward; a policy on the muscles (E2E-RL, DEP-RL) alone,
+scored by the reward it was trained on."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from functools import partial
 from pathlib import Path
 
+from reflexdsl.agents.bundle import MUSCLE_MODES
 from reflexdsl.agents.config import EVAL_SEED_OFFSET
 from reflexdsl.errors import UserError
 from reflexdsl.fileio import write_json_atomic
@@ -25,6 +29,7 @@ EXAMPLES = """examples:
   reflexdsl evaluate runs/residual --episodes 10 --noise 0.02 0.1 --legs random --json out/eval.json
   reflexdsl evaluate runs/residual --noise 0 0 --episodes 1 --weakness soleus=0.83
   reflexdsl evaluate runs/ft6 --checkpoints --episodes 10 --from-step 40000   # choose a checkpoint on validation starts
+  reflexdsl evaluate policies/dep_h0918_rs2_speed1.2 --episodes 10 --first-seed 1000   # DEP-RL alone (no a = 0)
 """
 
 
@@ -32,11 +37,13 @@ def register(subparsers) -> None:
     p = command_parser(
         subparsers, "evaluate", help="compare a residual policy with the nominal controller (a = 0) on the same starts",
         description="Run a trained residual policy and the nominal reflex controller (a = 0) from the same "
-                    "initial states (seeds 0..N-1 unless --first-seed; by default the starts it was trained on), scored by the residual-mode reward; print "
-                    "survival, mean speed, speed error and return per episode and on average.",
+                    "initial states (seeds 0..N-1 unless --first-seed; by default the starts it was trained on), "
+                    "scored by the residual-mode reward; print survival, mean speed, speed error and return per "
+                    "episode and on average. A policy on the muscles (E2E-RL `direct`, DEP-RL `dep`) has no a = 0: "
+                    "it runs alone, scored by the reward it was trained on.",
         examples=EXAMPLES)
     p.add_argument("policy", help="a shipped policy folder (policies/NAME), or a training run directory or "
-                                   "checkpoint from `reflexdsl train --mode residual`")
+                                   "checkpoint from `reflexdsl train` (residual, direct or dep)")
     p.add_argument("--params", help="parameter file (default: the one the policy was trained with: a shipped "
                                     "folder's nominal.params.json)")
     p.add_argument("--speed", type=float, help="target speed, m/s (default: the policy's)")
@@ -54,7 +61,8 @@ def register(subparsers) -> None:
     p.add_argument("--checkpoints", action="store_true",
                    help="evaluate every checkpoint of the run folder POLICY (keep them with `reflexdsl train "
                         "--keep-checkpoints 0`) and choose one: among those that survive every start and earn more "
-                        "reward than a = 0, the smallest speed error")
+                        "reward than a = 0 (a run on the muscles: that survive every start), the smallest speed "
+                        "error")
     p.add_argument("--from-step", type=int, default=0, metavar="N", help="with --checkpoints: skip earlier ones")
     p.add_argument("--json", metavar="FILE", help="also write every episode and the summary as JSON")
     p.add_argument("--batch", type=int, default=DEFAULT_BATCH, metavar="N",
@@ -70,7 +78,7 @@ MAX_BATCH = 1024
 
 
 def run(args) -> int:
-    from reflexdsl.agents.comparison import compare_with_nominal
+    from reflexdsl.agents.comparison import compare_with_nominal, score_policy
 
     if args.episodes < 1:
         raise UserError(f"--episodes must be at least 1, got {args.episodes}")
@@ -82,10 +90,14 @@ def run(args) -> int:
         args.first_seed = EVAL_SEED_OFFSET if args.checkpoints else 0
     if args.checkpoints:
         return _choose_checkpoint(args)
-    policy = _residual_policy(args.policy)
-    env, setting = _residual_env(args, policy, 2 * args.episodes)  # the policy's episodes and a = 0's
+    policy = load_policy_for_user(args.policy)
+    alone = policy.mode in MUSCLE_MODES
+    env, setting = _walker_env(args, policy, args.episodes * (1 if alone else 2))  # the policy's and a = 0's
     try:
-        episodes, summary = compare_with_nominal(policy, env, _seeds(args), args.speed)
+        if alone:
+            episodes, summary = score_policy(policy, env, _seeds(args), args.speed)
+        else:
+            episodes, summary = compare_with_nominal(policy, env, _seeds(args), args.speed)
     finally:
         env.close()
     print(f"policy   {args.policy} (step {policy.config['step']})")
@@ -110,31 +122,37 @@ def _choose_checkpoint(args) -> int:
     if not found:
         raise UserError(f"no checkpoint at or after step {args.from_step} in {run_dir / 'checkpoints'}",
                         hint="keep every checkpoint with `reflexdsl train --keep-checkpoints 0`", exit_code=1)
-    first = _residual_policy(found[0][1])
-    env, setting = _residual_env(args, first, args.episodes)
+    first = load_policy_for_user(found[0][1])
+    alone = first.mode in MUSCLE_MODES
+    env, setting = _walker_env(args, first, args.episodes)
     seeds = _seeds(args)
     rows = []
+    nominal = n = None
     try:
-        zero = None if args.batch_envs else comparison.nominal_action(first.act_dim)
-        nominal = comparison.score_episodes(env, zero, seeds, args.speed)
-        n = comparison.summarize(nominal)
+        if not alone:
+            zero = None if args.batch_envs else comparison.nominal_action(first.act_dim)
+            nominal = comparison.score_episodes(env, zero, seeds, args.speed)
+            n = comparison.summarize(nominal)
         print(f"run      {run_dir}: {len(found)} checkpoint{'s' if len(found) > 1 else ''} from step {found[0][0]}, "
               f"starts {seeds.start}..{seeds.stop - 1}")
         print(_describe(setting, args))
-        print(f"{'step':>8} {'survived':>8} {'speed err':>9} {'return':>8}   (a = 0 on the same starts below)")
-        for row in comparison.score_checkpoints(found, _residual_policy, env, seeds, args.speed, nominal):
+        print(f"{'step':>8} {'survived':>8} {'speed err':>9} {'return':>8}"
+              + (f"   (a {first.mode} policy: no a = 0)" if alone else "   (a = 0 on the same starts below)"))
+        load = partial(_policy_of_mode, mode=first.mode)
+        for row in comparison.score_checkpoints(found, load, env, seeds, args.speed, nominal):
             rows.append(row)
             print(f"{row['step']:>8} {_checkpoint_cells(row)}" + ("  qualifies" if row["qualifies"] else ""),
                   flush=True)
     finally:
         env.close()
-    print(f"{'a = 0':>8} {_checkpoint_cells(n)}")
+    if n is not None:
+        print(f"{'a = 0':>8} {_checkpoint_cells(n)}")
     chosen = comparison.choose_checkpoint(rows)
     if chosen:
         print(f"chosen: step {chosen['step']} ({chosen['checkpoint']}), speed error {chosen['speed_error']:.4f} "
               f"on these starts")
     else:
-        print("no checkpoint survives every start and beats a = 0 on reward")
+        print("no checkpoint survives every start" + ("" if alone else " and beats a = 0 on reward"))
     if args.json:
         write_json_atomic(args.json, {"run": str(run_dir), **setting, "seeds": list(seeds), "checkpoints": rows, "nominal": n,
                                       "chosen": chosen})
@@ -146,28 +164,34 @@ def _checkpoint_cells(s: dict) -> str:
     return f"{s['survived']:>5}/{s['episodes']} {s['speed_error']:>9.4f} {s['return']:>8.1f}"
 
 
-def _residual_policy(path):
+def _policy_of_mode(path, mode: str):
+    """A checkpoint of the run being scored: a policy of the run's mode (its first checkpoint's)."""
     policy = load_policy_for_user(path)
-    if policy.mode != "residual":
-        raise UserError(f"{path}: a {policy.mode!r} policy has no nominal controller to compare with",
-                        hint="evaluate compares residual policies with a = 0; use `reflexdsl walk --policy`",
-                        exit_code=1)
+    if policy.mode != mode:
+        raise UserError(f"{path}: a {policy.mode!r} policy among the {mode!r} checkpoints of its run", exit_code=1)
     return policy
 
 
-def _residual_env(args, policy, episodes: int):
-    """The residual env the comparison runs in, from the policy's training settings and the options: a vector
+def _walker_env(args, policy, episodes: int):
+    """The env the policy runs in, in its walker mode (residual, or direct for E2E-RL and DEP-RL), from the
+    policy's training settings and the options: a vector
     env of min(--batch, episodes) envs (autoreset disabled: an env whose episode ended waits to be refilled),
     or with --no-batch the single env; fills args.speed, args.noise and args.batch_envs (0: the single env).
     Returns (env, the settings as recorded in --json)."""
     from reflexdsl.agents.comparison import comparison_setting
 
-    if args.params is not None:
+    if args.params is not None and policy.mode in MUSCLE_MODES:
+        print(f"note: {args.policy} is a {policy.mode} policy on the muscles; it runs no reflex controller and "
+              f"ignores --params {args.params}", file=sys.stderr)
+        args.params = None
+    elif args.params is not None:
         from reflexdsl.agents.bundle import policy_params
 
         policy_params(policy, str(args.policy), None, args.params)  # a note when a bundle runs on other values
     where = comparison_setting(policy.config, params=args.params, speed=args.speed, noise=args.noise, legs=args.legs)
     topology, params, legs = where["topology"], where["params"], where["legs"]
+    if policy.mode in MUSCLE_MODES:
+        params = None  # no reflex controller runs: the env's parameter file changes nothing
     args.speed, args.noise = where["speed"], where["noise"]
     for label, path in (("topology", topology), ("parameter file", params)):
         if path and not Path(path).exists():
@@ -175,14 +199,15 @@ def _residual_env(args, policy, episodes: int):
                             "in, or give --params", exit_code=1)
     pushes, weakness = scenario_from_args(args)
     args.batch_envs = 0 if args.no_batch else min(args.batch, episodes)
+    mode = policy.spec.walker_mode  # residual, or direct (E2E-RL and DEP-RL act on the muscles alike)
     if args.batch_envs:
-        env = make_walker_vector_env("residual", args.batch_envs, topology, params, args.speed, args.duration,
-                                     pushes, weakness, args.noise, swap_legs=legs == "left",
-                                     random_swap=legs == "random", observation=policy.observation)
+        env = make_walker_vector_env(mode, args.batch_envs, topology, params, args.speed, args.duration, pushes,
+                                     weakness, args.noise, swap_legs=legs == "left", random_swap=legs == "random",
+                                     observation=policy.observation)
         actions = env.single_action_space.shape
     else:
-        env = make_walker_env("residual", topology, params, args.speed, args.duration, pushes, weakness, None,
-                              args.noise, swap_legs=legs == "left", random_swap=legs == "random",
+        env = make_walker_env(mode, topology, params, args.speed, args.duration, pushes, weakness, None, args.noise,
+                              swap_legs=legs == "left", random_swap=legs == "random",
                               observation=policy.observation)
         actions = env.action_space.shape
     if actions != (policy.act_dim,):
@@ -194,6 +219,8 @@ def _residual_env(args, policy, episodes: int):
                "weakness": weakness}
     if policy.observation != "standard":  # only then: the JSON of every other policy stays as it was
         setting["observation"] = policy.observation
+    if policy.mode in MUSCLE_MODES:  # likewise
+        setting["mode"] = policy.mode
     return env, setting
 
 
@@ -202,7 +229,8 @@ def _seeds(args) -> range:
 
 
 def _describe(setting: dict, args) -> str:
-    return (f"walker   {setting['topology']}  params {setting['params']}  target {args.speed:.2f} m/s, "
+    on = f"a {setting['mode']} policy on the muscles" if "mode" in setting else f"params {setting['params']}"
+    return (f"walker   {setting['topology']}  {on}  target {args.speed:.2f} m/s, "
             f"{args.duration:g} s episodes, start noise {args.noise[0]:g} rad / {args.noise[1]:g} rad/s, "
             f"{setting['legs']} leg in stance")
 
@@ -212,6 +240,10 @@ def _table(episodes: list[dict], summary: dict) -> str:
 
     head = (f"{'seed':>5}  {'policy: survived':>16} {'speed':>6} {'|err|':>6} {'return':>8}   "
             f"{'nominal: survived':>17} {'speed':>6} {'|err|':>6} {'return':>8}")
+    if "nominal" not in summary:  # a policy on the muscles, alone
+        rows = [f"{row['seed']:>5}  {_cell(row['policy'], 16)}" for row in episodes]
+        return "\n".join([head.split("   nominal")[0].rstrip(), *rows,
+                          f"{'mean':>5}  {_mean_cell(summary['policy'], 16)}"])
     lines = [head]
     for row in episodes:
         p, n = row["policy"], row["nominal"]

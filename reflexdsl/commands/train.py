@@ -352,7 +352,7 @@ def _bundle_defaults(args) -> None:
     bundle = find_bundle(args.init_from)  # a broken bundle: BundleError, exit 1
     if bundle is None:
         return
-    if args.params is None:
+    if args.params is None and bundle.nominal_path is not None:
         args.params = str(bundle.nominal_path)
     args.topology = str(bundle.check_topology(args.topology))
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from reflexdsl.agents.bundle import BundleError, find_bundle, read_bundle, sha256_file
+from reflexdsl.agents.bundle import MUSCLE_MODES, BundleError, find_bundle, read_bundle, sha256_file
 from reflexdsl.agents.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from reflexdsl.agents.policy import load_policy
 from reflexdsl.cli import main
@@ -17,6 +17,7 @@ from reflexdsl.cli import main
 REPO = Path(__file__).resolve().parents[2]
 TOPOLOGY = REPO / "topologies" / "h0918_rs2.reflex"
 SHIPPED = REPO / "policies" / "residual_h0918_rs2_speed1.2"
+SHIPPED_DEP = REPO / "policies" / "dep_h0918_rs2_speed1.2"
 OTHER_PARAMS = REPO / "topologies" / "h0918_rs2.hyfydy.params.json"  # same topology, other values
 
 
@@ -57,8 +58,14 @@ def test_every_shipped_policy_is_a_bundle_on_its_own_nominal(monkeypatch):
         found = read_bundle(folder)
         policy = load_policy(folder)
         assert policy.bundle == found and policy.source == folder / "policy.ckpt"
-        assert Path(policy.config["params"]) == folder / "nominal.params.json"
+        assert folder.name.startswith(f"{policy.mode}_") and found.mode == policy.mode
         recipe = json.loads((folder / "config.json").read_text())
+        assert recipe["env"]["topology"] == found.topology == "topologies/h0918_rs2.reflex"
+        if found.mode in MUSCLE_MODES:  # no reflex controller: no nominal copy, the gait thresholds recorded
+            assert policy.config["params"] is None and recipe["env"]["params"] is None
+            assert not (folder / "nominal.params.json").exists() and found.gait
+            continue
+        assert Path(policy.config["params"]) == folder / "nominal.params.json"
         assert recipe["env"]["params"] == f"policies/{folder.name}/nominal.params.json"  # train --config retrains it
         assert load_checkpoint(folder / "policy.ckpt")["env"]["params"] == recipe["env"]["params"]
 
@@ -186,3 +193,71 @@ def test_a_protocol_controller_runs_a_bundle_on_its_nominal_and_refuses_another_
     other = resolve_controller(0, Controller(label="R", method="residual", speed=1.2, policy=str(bundle),
                                              topology=str(wider)))
     assert "structure hash" in other.missing and "was trained on" in other.missing
+
+
+@pytest.fixture
+def dep_bundle(tmp_path) -> Path:
+    folder = tmp_path / "dep_h0918_rs2_speed1.2"
+    shutil.copytree(SHIPPED_DEP, folder)
+    return folder
+
+
+def test_a_policy_on_the_muscles_is_a_bundle_without_a_nominal(dep_bundle, tmp_path, capsys, monkeypatch):
+    """The DEP-RL bundle runs no reflex controller: no nominal copy, the topology's gait thresholds recorded;
+    walk and evaluate run it (a --params is ignored with a note), the protocol resolves it."""
+    from reflexdsl.protocol.episodes import resolve_controller
+    from reflexdsl.protocol.spec import Controller
+
+    monkeypatch.chdir(REPO)
+    found = read_bundle(dep_bundle)
+    assert found.mode == "dep" and found.nominal_path is None and dict(found.gait)["stance_load_threshold"] == 0.3
+    policy = load_policy(dep_bundle)
+    assert policy.mode == "dep" and policy.config["params"] is None and policy.bundle == found
+    assert main(["walk", str(TOPOLOGY), "--policy", str(dep_bundle), "--params", str(OTHER_PARAMS),
+                 "--duration", "0.2"]) == 0
+    assert "is a dep policy on the muscles" in capsys.readouterr().err
+    out = tmp_path / "eval.json"
+    assert main(["evaluate", str(dep_bundle), "--episodes", "1", "--duration", "0.5", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["summary"]["policy"]["survived"] == 1
+    resolved = resolve_controller(0, Controller(label="D", method="dep", speed=1.2, policy=str(dep_bundle)))
+    assert resolved.missing is None
+
+
+@pytest.mark.parametrize("damage, message", [
+    ("a nominal named", "a dep policy runs on the muscles, without a reflex controller: nominal must be absent"),
+    ("no gait", "gait must be an object of the topology's gait thresholds"),
+    ("unknown mode", "mode must be one of residual, direct, dep"),
+    ("mode of another policy", "the bundle holds a direct policy, its checkpoint a 'dep' one"),
+    ("gait edited", "sets other gait thresholds than the ones the policy"),
+])
+def test_a_damaged_muscle_bundle_is_refused_with_a_message(dep_bundle, damage, message):
+    if damage == "a nominal named":
+        _manifest(dep_bundle, nominal="nominal.params.json")
+    elif damage == "no gait":
+        _manifest(dep_bundle, gait=None)
+    elif damage == "unknown mode":
+        _manifest(dep_bundle, mode="reflex")
+    elif damage == "mode of another policy":
+        _manifest(dep_bundle, mode="direct")
+    elif damage == "gait edited":
+        doc = json.loads((dep_bundle / "bundle.json").read_text())
+        _manifest(dep_bundle, topology=str(TOPOLOGY), gait={**doc["gait"], "stance_load_threshold": 0.25})
+    with pytest.raises(CheckpointError) as caught:
+        load_policy(dep_bundle)
+    assert message in str(caught.value) and caught.value.exit_code == 1
+
+
+def test_ship_policy_makes_a_muscle_bundle_and_refuses_params_for_it(tmp_path, capsys):
+    import subprocess
+    import sys
+
+    folder = tmp_path / "dep_h0918_rs2_speed1.2"
+    folder.mkdir()
+    shutil.copyfile(SHIPPED_DEP / "policy.ckpt", tmp_path / "run.ckpt")
+    tool = [sys.executable, str(REPO / "tools" / "ship_policy.py"), str(folder), "--checkpoint",
+            str(tmp_path / "run.ckpt"), "--topology", "topologies/h0918_rs2.reflex"]
+    refused = subprocess.run([*tool, "--params", str(OTHER_PARAMS)], capture_output=True, text=True, cwd=REPO)
+    assert refused.returncode == 2 and "a dep policy runs on no parameter file" in refused.stderr
+    made = subprocess.run(tool, capture_output=True, text=True, cwd=REPO)
+    assert made.returncode == 0, made.stderr
+    assert json.loads((folder / "bundle.json").read_text()) == json.loads((SHIPPED_DEP / "bundle.json").read_text())

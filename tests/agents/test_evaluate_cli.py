@@ -48,6 +48,34 @@ def test_an_untrained_residual_policy_is_the_nominal_controller(runs, tmp_path, 
     assert report["legs"] == "random" and "random leg in stance" in text
 
 
+def test_a_policy_on_the_muscles_runs_alone(runs, tmp_path, capsys):
+    """An E2E-RL (direct) policy has no reflex controller and so no a = 0: evaluate scores it alone, by the
+    reward it was trained on; --params is ignored with a note; --checkpoints chooses among those that survive."""
+    out = tmp_path / "direct.json"
+    assert main(["evaluate", str(runs / "direct"), "--episodes", "2", "--duration", "0.3", "--params", PARAMS,
+                 "--json", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "nominal" not in captured.out and "a direct policy on the muscles" in captured.out
+    assert " mean       2/2 (0.3 s)" in captured.out
+    assert "is a direct policy on the muscles" in captured.err and "ignores --params" in captured.err
+    report = json.loads(out.read_text())
+    assert report["mode"] == "direct" and report["params"] is None and set(report["summary"]) == {"policy"}
+    assert [set(row) for row in report["episodes"]] == [{"seed", "policy"}] * 2
+    assert set(report["episodes"][0]["policy"]["reward_terms"]) >= {"speed", "muscle_count"}
+    single = tmp_path / "single.json"
+    assert main(["evaluate", str(runs / "direct"), "--episodes", "2", "--duration", "0.3", "--no-batch",
+                 "--json", str(single)]) == 0
+    assert json.loads(single.read_text())["episodes"] == report["episodes"]
+    choice = tmp_path / "choice.json"
+    assert main(["evaluate", str(runs / "direct"), "--checkpoints", "--episodes", "2", "--duration", "0.3",
+                 "--json", str(choice)]) == 0
+    text = capsys.readouterr().out
+    assert "(a direct policy: no a = 0)" in text and "a = 0 " not in text.split("(a direct")[1]
+    chosen = json.loads(choice.read_text())
+    assert chosen["nominal"] is None and chosen["chosen"]["step"] == chosen["checkpoints"][-1]["step"]
+    assert chosen["checkpoints"][-1]["qualifies"]
+
+
 def test_evaluate_takes_the_walk_scenarios(runs, capsys):
     assert main(["evaluate", str(runs / "residual"), "--episodes", "1", "--duration", "1", "--noise", "0", "0",
                  "--weakness", "soleus=0.8", "--push", "50", "--push-start", "0.5", "--speed", "1.0",
@@ -59,7 +87,6 @@ def test_evaluate_takes_the_walk_scenarios(runs, capsys):
 def test_bad_inputs(runs, tmp_path, capsys, fails):
     residual = str(runs / "residual")
     fails(["evaluate", str(tmp_path / "nope")], 1, "no such policy file or run directory")
-    fails(["evaluate", str(runs / "direct")], 1, "'direct' policy has no nominal controller")
     fails(["evaluate", residual, "--episodes", "0"], 2, "--episodes must be at least 1")
     fails(["evaluate", residual, "--speed", "-1"], 2, "--speed must be a positive number")
     fails(["evaluate", residual, "--noise", "-1", "0"], 2, "--noise takes two standard deviations")
@@ -162,8 +189,6 @@ def test_checkpoints_bad_inputs(runs, capsys, fails):
     fails(["evaluate", ckpt, "--checkpoints"], 1, "--checkpoints needs a run folder")
     fails(["evaluate", str(runs / "residual"), "--checkpoints", "--from-step", "900"], 1,
           "no checkpoint at or after step 900", "--keep-checkpoints 0")
-    fails(["evaluate", str(runs / "direct"), "--checkpoints", "--duration", "1"], 1,
-          "'direct' policy has no nominal controller")
 
 
 @pytest.mark.parametrize("scenario", [[], ["--weakness", "soleus=0.6", "--push", "380", "--push-start", "0.6",

@@ -55,10 +55,14 @@ def test_the_shipped_protocols_parse_and_plan(monkeypatch):
     paper = plan_episodes(load_protocol("protocols/paper.toml"))
     assert len(paper.protocol.controllers) == 12 and len(paper.protocol.conditions) == 12
     missing = [r for r in paper.controllers if r.missing]
-    # the E2E-RL and DEP-RL policies are not shipped; every reflex and residual controller is
-    assert len(missing) == 6 and all("not found" in r.missing for r in missing)
-    assert {r.controller.method for r in missing} == {"e2e", "dep"}
-    assert len(paper.unique()) == 6 * 11 + 6 * 2 * 11 + 4 * 2 * 11  # nominal, weakness < 100 %, pushes
+    # exactly the E2E-RL and DEP-RL policies not shipped yet are missing; every reflex and residual one runs
+    unshipped = [r for r in paper.controllers if r.controller.policy and not Path(r.controller.policy).exists()]
+    assert missing == unshipped and all("not found" in r.missing for r in missing)
+    assert {r.controller.method for r in missing} <= {"e2e", "dep"}
+    learned = sum(1 for r in paper.controllers if r.controller.method in ("e2e", "dep") and not r.missing)
+    # nominal walking for every controller that runs; weakness < 100 % and the pushes for the residual and CMA-ES
+    # controllers at 1.2 m/s only, as in the paper's Tables 7-9
+    assert len(paper.unique()) == (6 + learned) * 11 + 6 * 2 * 11 + 4 * 2 * 11
 
 
 def test_a_good_file_plans_each_controller_condition_and_start(monkeypatch):
