@@ -2,8 +2,9 @@
 
 A body description with a `[build]` table names a recipe, the model key and the exact package versions. The
 first `Body` of it runs the recipe into the user's cache (`$REFLEXDSL_CACHE`, else `~/.cache/reflexdsl`), in a
-folder named by a hash of the recipe, the package versions and this module's post-processing version; later
-uses load that file. `reflexdsl body build NAME` does the same from the command line (`make install` runs it).
+folder named by a hash of the recipe, the package versions and where they are installed (the MJCF names the
+meshes by paths into the installed packages) and this module's post-processing version; later uses load that
+file. `reflexdsl body build NAME` does the same from the command line (`make install` runs it).
 
 Recipe "assist_sim": MyoAssist's model builder (`python -m assist_sim msk KEY -o FILE`, PyPI assist-sim, which
 derives its planar legs from myo-sim's myolegs26). Its metadata asks for `mujoco<3.12`; reflexdsl pins mujoco
@@ -71,9 +72,22 @@ def install_hint(desc: BodyDescription) -> str:
     return f"pip install --no-deps {_pins(desc)} pyyaml   (or: make install)"
 
 
+def _locations(desc: BodyDescription) -> list[str]:
+    """Where each package of the recipe is installed (its site-packages): the built MJCF names the meshes by
+    paths into them, so a build belongs to one environment (another checkout's, since deleted, would not load)."""
+    found = []
+    for package in sorted(desc.build.packages):
+        try:
+            found.append(str(Path(importlib.metadata.distribution(package).locate_file("")).resolve()))
+        except importlib.metadata.PackageNotFoundError:
+            found.append("")
+    return found
+
+
 def built_path(desc: BodyDescription) -> Path:
     b = desc.build
-    key = f"{b.recipe}|{b.model}|{sorted(b.packages.items())}|{b.timestep_s!r}|{POST_PROCESSING_VERSION}"
+    key = (f"{b.recipe}|{b.model}|{sorted(b.packages.items())}|{b.timestep_s!r}|{POST_PROCESSING_VERSION}|"
+           f"{_locations(desc)}")
     digest = hashlib.sha256(key.encode()).hexdigest()[:12]
     return cache_root() / "bodies" / f"{desc.name}-{digest}" / f"{desc.name}.xml"
 

@@ -146,6 +146,23 @@ class Defaults(_Strict):
     params: str | None = None
 
 
+class Diagram(_Strict):
+    """How `reflexdsl render` draws the body's muscles (optional): a short label per muscle stem, and a place per
+    stem on the unit square (x from anterior, left, to posterior, right; y from the ankle, 0, to the hip, 1). A
+    muscle without a label is drawn by its stem; a body without places for every muscle, on a circle."""
+
+    labels: dict[str, Annotated[str, Field(min_length=1, max_length=12)]] = {}
+    positions: dict[str, Annotated[tuple[float, float], Field(strict=False)]] = {}
+
+    @field_validator("positions")
+    @classmethod
+    def _on_the_square(cls, positions):
+        for stem, (x, y) in positions.items():
+            if not (0 <= x <= 1 and 0 <= y <= 1):
+                raise ValueError(f"{stem}: a place is (x, y) with both in [0, 1], got ({x:g}, {y:g})")
+        return positions
+
+
 class BodyDescription(_Strict):
     format: Literal["reflexdsl-body 1"]
     name: str = Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -169,6 +186,7 @@ class BodyDescription(_Strict):
     limits: Limits
     initial_state: InitialStateSource
     defaults: Defaults | None = None
+    diagram: Diagram = Diagram()
 
     @field_validator("muscles", "dofs")
     @classmethod
@@ -188,6 +206,10 @@ class BodyDescription(_Strict):
                 raise ValueError(f"{what} must have one entry per leg ({len(self.legs)})")
         if not math.isfinite(self.leg_length_m):
             raise ValueError("leg_length_m must be finite")
+        for what, stems in (("diagram.labels", self.diagram.labels), ("diagram.positions", self.diagram.positions)):
+            unknown = sorted(set(stems) - set(self.muscles))
+            if unknown:
+                raise ValueError(f"{what} names {', '.join(unknown)}, not among the muscles")
         return self
 
     # ---------------------------------------------------------------- names the rest of the tree asks for

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from reflexdsl.bodyfile import load_body_description, read_body_file, registered_bodies
+from reflexdsl.bodyfile import BODIES_DIR, load_body_description, read_body_file, registered_bodies
 from reflexdsl.errors import UserError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -25,6 +25,9 @@ ALLOWED = {REPO / "reflexdsl" / "bodyfile.py", REPO / "reflexdsl" / "resources.p
 BODY_WORDS = ("h0918", "InitStateH0918", "init_state_H0918", "calcn", "glut_max", "tib_ant", "rect_fem",
               "myolegs", "glutmax", "tibant", "pelvis_tilt", "pelvis_tx", "pelvis_ty", "hip_flexion", "knee_angle",
               "ankle_angle", "r_heel", "r_toe", "l_heel", "l_toe")
+# a body's muscle names as string literals (a table keyed by them, as the diagram's labels once were)
+MUSCLE_STRINGS = tuple(f"{q}{m}{q}" for m in ("glut_max", "tib_ant", "rect_fem", "glutmax", "tibant", "rectfem",
+                                              "hamstrings", "iliopsoas", "bifemsh") for q in "\"'")
 # counts of a body: its muscles (18, 22), coordinates (9) in arrays and slices, the observation's size (121)
 BODY_COUNTS = ("18", "22", "121")
 
@@ -50,7 +53,8 @@ def _offences(path: Path) -> list[str]:
             # help texts and docstrings may show examples with the shipped topologies (`topologies/h0918_rs2...`)
             cleaned = text.replace("h0918_rs2", "").replace("h0918_gh2010", "").replace("residual_h0918", "")
             if not docstring and any(w in cleaned for w in ("h0918.xml", "init_state_H0918", "\"H0918\"", "'H0918'",
-                                                            "calcn_", "\"torso\"", "'torso'", "pelvis_tx")):
+                                                            "calcn_", "\"torso\"", "'torso'", "pelvis_tx",
+                                                            *MUSCLE_STRINGS)):
                 found.append(f"{line}: string {text[:60]}")
         elif tok.type == tokenize.NUMBER and tok.string in BODY_COUNTS and path.parts[-2] in ("envs", "agents"):
             found.append(f"{line}: count {tok.string}")
@@ -111,6 +115,44 @@ def test_a_body_description_is_checked_field_by_field(tmp_path):
         read_body_file(path)
     with pytest.raises(UserError, match="unknown body 'H0919'"):
         load_body_description("H0919")
+
+
+@pytest.mark.parametrize("diagram, message", [
+    ("labels = { biceps = \"BIC\" }", "diagram.labels names biceps, not among the muscles"),
+    ("positions = { soleus = [0.7, 1.5] }", "soleus: a place is \\(x, y\\) with both in \\[0, 1\\], got \\(0.7, 1.5\\)"),
+    ("positions = { soleus = [0.7] }", "diagram.positions.soleus"),
+])
+def test_a_body_diagram_is_checked(tmp_path, diagram, message):
+    good = registered_bodies()["H0918"].read_text().split("[diagram]")[0]
+    path = tmp_path / "x.body.toml"
+    path.write_text(good + "[diagram]\n" + diagram + "\n")
+    with pytest.raises(UserError, match=message):
+        read_body_file(path)
+
+
+def test_the_diagram_draws_each_body_by_its_description(tmp_path, monkeypatch):
+    """`render` takes a muscle's label and place from the body's [diagram]; a body without one draws every muscle
+    by its stem on a circle."""
+    import reflexdsl
+    from reflexdsl.lang.tools import render as rendering
+
+    for name, label in (("h0918_rs2", "SOL"), ("myolegs22_rs2", "FDL")):
+        g, leg = rendering._prepare(reflexdsl.load(REPO / "topologies" / f"{name}.reflex"), None, None)
+        assert label in g.graph["labels"].values()
+        positions = rendering._positions(g, leg)
+        assert all(0 <= x <= 1 and 0 <= y <= 1 for x, y in positions.values()) and len(set(positions.values())) == len(positions)
+    text = (REPO / "topologies" / "h0918_rs2.reflex").read_text()
+    plain = registered_bodies()["H0918"].read_text().split("[diagram]")[0]
+    (tmp_path / "plain.body.toml").write_text(plain.replace('mjcf = "h0918.xml"', f'mjcf = "{BODIES_DIR / "h0918.xml"}"')
+                                             .replace("h0918_figures.json", str(BODIES_DIR / "h0918_figures.json")))
+    (tmp_path / "t.reflex").write_text(text.replace("\nmodel H0918\n", "\nmodel \"plain.body.toml\"\n", 1))
+    g, leg = rendering._prepare(reflexdsl.load(tmp_path / "t.reflex"), None, None)
+    assert g.graph["labels"] == {} and g.graph["places"] == {}
+    assert rendering._positions(g, leg)["soleus_r"] != (0.70, 0.09)  # the circle
+    from reflexdsl.cli import main
+
+    assert main(["render", str(tmp_path / "t.reflex"), "--out", str(tmp_path / "t.png"),
+                 "--engine", "matplotlib"]) == 0
 
 
 def test_a_description_naming_what_the_model_lacks_is_refused(tmp_path):
@@ -225,3 +267,15 @@ def test_a_start_from_a_state_file_on_top_of_a_keyframe(tmp_path):
     (tmp_path / "bad.body.toml").write_text(text.replace('state_key = "mid_stance"', ""))
     with pytest.raises(UserError, match="state_file and state_key go together"):
         read_body_file(tmp_path / "bad.body.toml")
+
+
+def test_a_built_body_belongs_to_the_environment_that_built_it(monkeypatch):
+    """The built MJCF names its meshes by paths into the installed packages, so the build's folder is keyed by
+    where they are installed: another checkout's environment (deleted since) never lends its build."""
+    from reflexdsl.envs import build
+
+    desc = load_body_description("myolegs22")
+    here = build.built_path(desc)
+    assert build._locations(desc) and all(build._locations(desc))
+    monkeypatch.setattr(build, "_locations", lambda d: ["/elsewhere/site-packages"] * len(d.build.packages))
+    assert build.built_path(desc) != here and build.built_path(desc).parent.parent == here.parent.parent

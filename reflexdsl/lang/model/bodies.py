@@ -21,12 +21,16 @@ class Body:
     muscles: tuple[str, ...]
     dofs: tuple[str, ...]
     legs: tuple[str, ...] = ("r", "l")
+    labels: tuple[tuple[str, str], ...] = ()  # the diagram's label per muscle stem (bodyfile.Diagram)
+    positions: tuple[tuple[str, tuple[float, float]], ...] = ()  # and its place
 
 
 def _body(path: str | Path) -> Body:
     """The language's view of the body description at `path` (UserError for a file that is not a valid one)."""
     desc = read_body_file(path)
-    return Body(name=desc.name, muscles=desc.muscles, dofs=desc.dofs, legs=desc.legs)
+    return Body(name=desc.name, muscles=desc.muscles, dofs=desc.dofs, legs=desc.legs,
+                labels=tuple(desc.diagram.labels.items()),
+                positions=tuple((m, tuple(xy)) for m, xy in desc.diagram.positions.items()))
 
 
 BODIES: dict[str, Body] = {name: _body(path) for name, path in registered_bodies().items()}

@@ -16,6 +16,7 @@ from pathlib import Path
 import networkx as nx
 
 from reflexdsl.errors import UserError
+from reflexdsl.lang.model.bodies import known_body
 from reflexdsl.lang.model.names import parameter_table
 from reflexdsl.lang.model.topology import TRUNK, Topology
 from reflexdsl.lang.passes.pipeline import resolve
@@ -23,12 +24,6 @@ from reflexdsl.lang.tools.graph import topology_graph
 
 MAGENTA = "#e6007e"
 GROUP_COLORS = ("#1f4e9c", "#1a8a3a", "#d9730d", "#7b4fa0", "#0f8b8d", "#8a6d1d", "#555555")
-SHORT = {"hamstrings": "HAM", "bifemsh": "BIF", "glut_max": "GLU", "iliopsoas": "ILI", "rect_fem": "FEM",
-         "vasti": "VAS", "gastroc": "GAS", "soleus": "SOL", "tib_ant": "TA"}
-# anterior muscles on the left, posterior on the right, from hip (top) to ankle (bottom)
-LAYOUT = {"iliopsoas": (0.30, 0.84), "rect_fem": (0.30, 0.67), "vasti": (0.30, 0.50), "tib_ant": (0.30, 0.20),
-          "glut_max": (0.70, 0.84), "hamstrings": (0.70, 0.67), "bifemsh": (0.70, 0.50), "gastroc": (0.70, 0.34),
-          "soleus": (0.70, 0.09)}
 TRUNK_POS = (0.50, 0.97)
 SYMBOL = {"length": ("K_L", r"\tilde{l}_0"), "velocity": ("K_V", r"\tilde{v}_0"), "force": ("K_F", r"\tilde{f}_0"),
           "kp": ("K_P", r"\theta_0"), "kd": ("K_D", None)}
@@ -79,7 +74,15 @@ def _prepare(topo: Topology, residual: list[str] | None, leg: str | None) -> tup
         g.graph["slot_of"] = {s.param: s.name for s in r.residual.slots}
     else:
         g.graph["slot_of"] = {}
+    # the body's diagram (its description's [diagram]: labels and places per muscle stem), when it names one
+    body = known_body(topo)
+    g.graph["labels"] = dict(body.labels) if body else {}
+    g.graph["places"] = dict(body.positions) if body else {}
     return g, leg
+
+
+def _label(g: nx.MultiDiGraph, muscle: str) -> str:
+    return g.graph.get("labels", {}).get(muscle, muscle)
 
 
 def render(topo: Topology, out: str | Path, residual: list[str] | None = None, leg: str | None = None,
@@ -111,7 +114,7 @@ def to_dot(g: nx.MultiDiGraph, leg: str) -> str:
     nodes = [n for n, d in g.nodes(data=True) if d["leg"] == leg] + [TRUNK]
     for n in nodes:
         d = g.nodes[n]
-        name = SHORT.get(d["muscle"], d["muscle"]) if d["kind"] == "muscle" else "trunk"
+        name = _label(g, d["muscle"]) if d["kind"] == "muscle" else "trunk"
         rows = []
         for sym, group, slot, _src in _entries(g, n, self_only=True):
             color = MAGENTA if slot else colors[group]
@@ -149,10 +152,11 @@ def _render_graphviz(g: nx.MultiDiGraph, leg: str, out: Path, dot: str) -> Path:
 def _positions(g: nx.MultiDiGraph, leg: str) -> dict[str, tuple[float, float]]:
     muscles = [d["muscle"] for _n, d in g.nodes(data=True) if d["leg"] == leg]
     pos = {}
-    if all(m in LAYOUT for m in muscles):
+    places = g.graph.get("places", {})
+    if muscles and all(m in places for m in muscles):
         for m in muscles:
-            pos[f"{m}_{leg}"] = LAYOUT[m]
-    else:  # another model: a circle
+            pos[f"{m}_{leg}"] = places[m]
+    else:  # a body whose description places not every muscle: a circle
         for i, m in enumerate(muscles):
             a = math.pi / 2 - 2 * math.pi * i / max(1, len(muscles))
             pos[f"{m}_{leg}"] = (0.5 + 0.32 * math.cos(a), 0.5 + 0.36 * math.sin(a))
@@ -203,7 +207,7 @@ def _render_matplotlib(g: nx.MultiDiGraph, leg: str, out: Path) -> Path:
     # nodes and their self-feedback parameters
     for n, (x, y) in pos.items():
         d = g.nodes[n]
-        name = "trunk pitch" if n == TRUNK else SHORT.get(d["muscle"], d["muscle"])
+        name = "trunk pitch" if n == TRUNK else _label(g, d["muscle"])
         half = 0.075 if n == TRUNK else 0.055
         box = FancyBboxPatch((x - half, y - 0.028), 2 * half, 0.056, boxstyle="round,pad=0.006",
                              facecolor="#f1f1f1" if n != TRUNK else "#fff7d6", edgecolor="#333333", lw=1.2, zorder=3)
