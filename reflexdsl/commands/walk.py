@@ -86,11 +86,11 @@ def run(args) -> int:
         raise UserError(f"--speed-figure {args.speed_figure}: the file name must end in .png")
     if args.starts > 1:
         for flag, value in (("--video", args.video), ("--sto", args.sto), ("--npz", args.npz),
-                            ("--analyze", args.analyze), ("--policy", args.policy), ("--swap", args.swap),
+                            ("--analyze", args.analyze), ("--swap", args.swap),
                             ("--zero-residual", args.zero_residual), ("--residual", args.residual)):
             if value:
-                raise UserError(f"--starts {args.starts} walks the nominal controller side by side: {flag} is for "
-                                "one walk", hint="drop --starts, or the option")
+                raise UserError(f"--starts {args.starts} walks the controller (or --policy) from many starts side "
+                                f"by side: {flag} is for one walk", hint="drop --starts, or the option")
         return _many_starts(args, schedule, pushes, weakness)
     options.check_all(args, {"--seed": options.seed})
     for option, path, suffix in (("--sto", args.sto, ".sto"), ("--npz", args.npz, ".npz"),
@@ -99,16 +99,7 @@ def run(args) -> int:
             raise UserError(f"{option} {path}: the file name must end in {suffix}")
         options.output_path(path, option)
     options.output_path(args.analyze, "--analyze", folder=True)
-    policy = None
-    mode = "reflex"
-    if args.policy:
-        policy = load_policy_for_user(args.policy)
-        mode = {"residual": "residual", "direct": "direct", "dep": "direct"}.get(policy.mode)
-        if mode is None:
-            raise UserError(f"{args.policy}: a {policy.mode!r} policy cannot drive the walker", exit_code=1)
-        from reflexdsl.agents.bundle import policy_params
-
-        args.params = policy_params(policy, args.policy, args.topology, args.params)
+    policy, mode = _policy(args)
     if args.zero_residual:
         if policy is not None:
             raise UserError("--zero-residual and --policy exclude each other")
@@ -244,20 +235,43 @@ def _title(args, schedule, n: int) -> str:
             + ("s" if n != 1 else ""))
 
 
+def _policy(args):
+    """(the --policy loaded, or None; the walker mode it drives: reflex without one); fills args.params with the
+    file the policy runs on (a bundle's nominal copy unless --params says otherwise)."""
+    if not args.policy:
+        return None, "reflex"
+    policy = load_policy_for_user(args.policy)
+    mode = {"residual": "residual", "direct": "direct", "dep": "direct"}.get(policy.mode)
+    if mode is None:
+        raise UserError(f"{args.policy}: a {policy.mode!r} policy cannot drive the walker", exit_code=1)
+    from reflexdsl.agents.bundle import policy_params
+
+    args.params = policy_params(policy, args.policy, args.topology, args.params)
+    return policy, mode
+
+
 def _many_starts(args, schedule, pushes, weakness) -> int:
-    """--starts N: the nominal controller from N starts in one vector env, each start's outcome and tracking."""
+    """--starts N: the controller (or the --policy on it) from N starts in one vector env, each start's outcome
+    and tracking."""
     from gymnasium.vector import AutoresetMode
 
     from reflexdsl.agents.evaluation import EpisodeJob, episode_outcome, run_batched_episodes
     from reflexdsl.envs import make_vector
 
     n = args.starts
+    policy, mode = _policy(args)
     try:
-        venv = make_vector("reflex", min(n, 32), topology=args.topology, params=args.params, target_speed=schedule,
+        venv = make_vector(mode, min(n, 32), topology=args.topology, params=args.params, target_speed=schedule,
                            duration_s=args.duration, pushes=pushes, weakness=weakness, position_noise=args.noise[0],
-                           velocity_noise=args.noise[1], record=True, autoreset_mode=AutoresetMode.DISABLED)
+                           velocity_noise=args.noise[1], record=True, autoreset_mode=AutoresetMode.DISABLED,
+                           observation=policy.observation if policy is not None else "standard")
     except ValueError as exc:  # a speed outside a family's knots, say (reflexdsl.ReflexError passes through)
         raise UserError(str(exc)) from None
+    if policy is not None and venv.single_action_space.shape != (policy.act_dim,):
+        venv.close()
+        raise UserError(f"{args.policy}: the policy gives {policy.act_dim} actions, the env expects "
+                        f"{venv.single_action_space.shape[0]}", exit_code=1)
+    actor = policy.act_rows if policy is not None else None
     starts: list[dict | None] = [None] * n
     trajectories: list = [None] * n
 
@@ -266,9 +280,11 @@ def _many_starts(args, schedule, pushes, weakness) -> int:
         trajectories[j] = traj
         starts[j] = _start_result(args.seed + j, schedule, traj, episode_outcome(run, run["survived_s"]), run)
 
-    run_batched_episodes(venv, [EpisodeJob(args.seed + j) for j in range(n)], finish)
+    run_batched_episodes(venv, [EpisodeJob(args.seed + j, actor) for j in range(n)], finish)
     venv.close()
     print(f"topology      {args.topology}" + (f"  params {args.params}" if args.params else ""))
+    if policy is not None:
+        print(f"policy        {args.policy} ({policy.mode})")
     print(f"target        {schedule.text()} m/s, {args.duration:g} s, {n} starts (seeds {args.seed}.."
           f"{args.seed + n - 1}, noise {args.noise[0]:g} rad {args.noise[1]:g} rad/s)")
     for s in starts:

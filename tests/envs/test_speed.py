@@ -283,6 +283,24 @@ def test_walk_follows_a_profile_from_several_starts(capsys, tmp_path):
     assert png.stat().st_size > 10_000 and "walked        2/2" in out
 
 
+@pytest.mark.parametrize("policy, params", [
+    ("docs/results/speed_conditioned/policy.ckpt", FAMILY),  # a residual policy that sees the target speed
+    ("policies/dep_h0918_rs2_speed1.2", None)])  # a policy on the muscles
+def test_walk_runs_a_policy_from_several_starts_as_from_each_alone(capsys, tmp_path, monkeypatch, policy, params):
+    """--starts N --policy: the policy from N starts side by side, each start's outcome and tracking those of a
+    walk from that start alone."""
+    monkeypatch.chdir(REPO)
+    common = ["--policy", policy, *(["--params", params] if params else []), "--duration", "1.2",
+              "--speed-profile", "0.8@0,1.2@0.4~0.2", "--noise", "0.02", "0.1"]
+    many, one = tmp_path / "many.json", tmp_path / "one.json"
+    code, out, err = _walk(capsys, *common, "--starts", "2", "--seed", "5", "--json", many)
+    assert code == 0, err
+    assert f"policy        {policy}" in out and "walked        2/2" in out
+    code, _, err = _walk(capsys, *common, "--seed", "6", "--json", one)
+    assert code == 0, err
+    assert json.loads(many.read_text())["starts"][1] == json.loads(one.read_text())["starts"][0]
+
+
 def test_inspect_takes_a_family_at_a_speed_inside_its_knots(capsys):
     topology = REPO / "topologies" / "h0918_rs2.reflex"
     assert main(["inspect", str(topology), "--params", str(FAMILY), "--duration", "2"]) == 2
