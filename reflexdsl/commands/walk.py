@@ -231,8 +231,10 @@ def _setting(args, schedule) -> dict:
 
 
 def _title(args, schedule, n: int) -> str:
-    return (f"{Path(args.params).name if args.params else Path(args.topology).name}: {schedule.text()} m/s, {n} start"
-            + ("s" if n != 1 else ""))
+    controller = Path(args.params).name if args.params else Path(args.topology).name
+    if args.policy:
+        controller = f"policy {Path(args.policy).name} on {controller}"
+    return f"{controller}: {schedule.text()} m/s, {n} start" + ("s" if n != 1 else "")
 
 
 def _policy(args):
