@@ -18,7 +18,7 @@ from reflexdsl.analysis.gait import BAND_CHANNEL, analyse
 from reflexdsl.errors import UserError
 
 from .episodes import Cache
-from .groups import FigureEntry, Group, _experiment_groups, _nominal_condition
+from .groups import CURVES_TITLE, FigureEntry, Group, _experiment_groups, _nominal_condition
 from .paper import level_key, paper_results, paper_speeds, speed_key
 from .spec import METHOD_NAMES, METHOD_ORDER
 
@@ -76,7 +76,68 @@ def write_protocol_figures(plan, groups, out: Path, render: bool = True) -> list
     for video in plan.protocol.report.videos:
         entries.append(_guard(f"Video: {video.condition} at {video.speed:g} m/s", render,
                               lambda v=video: side_by_side(plan, groups, v, out)))
+    if any(r.controller.curve for r in plan.controllers):
+        entries.append(learning_curves(plan, out))
     return entries
+
+
+# ------------------------------------------------------------------ learning curves
+MAX_CURVE_BYTES = 16 << 20  # an eval.csv holds one row per evaluation: a few kB
+
+
+def read_curve(path: str) -> tuple[list[float], list[float], list[float]]:
+    """(steps, survival s, speed m/s) of a training run's eval.csv; UserError naming the file otherwise."""
+    import csv
+    import io
+
+    from reflexdsl.fileio import read_input
+
+    text = read_input(path, "learning curve", MAX_CURVE_BYTES).decode("utf-8", errors="replace")
+    rows = list(csv.DictReader(io.StringIO(text)))
+    need = ("step", "survival_s", "speed")
+    if not rows or not all(k in rows[0] for k in need):
+        raise UserError(f"learning curve {path}: not an eval.csv of `reflexdsl train` (columns {', '.join(need)})")
+    try:
+        columns = [[float(r[k]) for r in rows] for k in need]
+    except (TypeError, ValueError):
+        raise UserError(f"learning curve {path}: a row whose step, survival_s or speed is not a number") from None
+    return columns[0], columns[1], columns[2]
+
+
+def learning_curves(plan, out: Path) -> FigureEntry:
+    """Survival and speed of the greedy policy against env steps, for every controller that names its training
+    run's eval.csv (`curve`): drawn whether or not the controller walks (a missing one is marked)."""
+    curves, problems = [], []
+    for r in plan.controllers:
+        c = r.controller
+        if not c.curve:
+            continue
+        try:
+            curves.append((r, *read_curve(c.curve)))
+        except UserError as exc:
+            problems.append(exc.message)
+    if not curves:
+        return FigureEntry(CURVES_TITLE, None, "; ".join(problems))
+    fig = Figure(figsize=(8, 6), constrained_layout=True)
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    for r, steps, survival, speed in curves:
+        c = r.controller
+        label = f"{c.label} @ {c.speed:g} m/s" + (" (not shipped yet)" if r.missing else "")
+        line, = top.plot(np.asarray(steps) / 1e6, survival, marker="o", markersize=3, label=label)
+        bottom.plot(np.asarray(steps) / 1e6, speed, marker="o", markersize=3, color=line.get_color())
+        bottom.axhline(c.speed, color=line.get_color(), linewidth=0.8, linestyle=":")
+    top.axhline(plan.protocol.duration_s, color="black", linewidth=1, linestyle="--")
+    top.set_ylabel("survival (s)")
+    bottom.set_ylabel("mean speed (m/s)")
+    bottom.set_xlabel("env steps (millions)")
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+    top.legend(fontsize=8)
+    name = "figures/learning_curves.png"
+    _save(fig, out / name)
+    caption = ("The greedy policy on its run's validation starts (eval.csv of `reflexdsl train`) against env steps: "
+               "survival (dashed: the episode length) and mean speed (dotted: the target).")
+    return FigureEntry(CURVES_TITLE, name, caption + (" Not drawn: " + "; ".join(problems) if problems else ""))
 
 
 def _guard(title: str, render: bool, draw) -> FigureEntry:

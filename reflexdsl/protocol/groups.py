@@ -104,6 +104,9 @@ def _experiment_groups(plan, groups, experiment: str) -> list[Group]:
     return [g for g in groups.values() if g.condition.experiment == experiment]
 
 
+CURVES_TITLE = "Learning curves"  # the figure of the controllers' training runs (figures.learning_curves)
+
+
 @dataclass
 class FigureEntry:
     title: str

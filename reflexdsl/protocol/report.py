@@ -21,7 +21,7 @@ from reflexdsl.fileio import write_json_atomic, write_text_atomic
 
 from .cache import CACHE_FOLDER, Cache, CacheState
 from .episodes import Plan
-from .groups import FigureEntry, Group, _experiment_groups, _nominal_condition, collect
+from .groups import CURVES_TITLE, FigureEntry, Group, _experiment_groups, _nominal_condition, collect
 from .paper import level_key, paper_push, paper_speeds, paper_title, paper_value, speed_key
 from .spec import METHOD_NAMES, METHOD_ORDER
 
@@ -218,7 +218,10 @@ def missing_table(plan) -> Table:
             if method == "cmaes" and speed != 1.2 or have:
                 continue
             tables = "3-6" + (", 7-9" if method in ("residual", "cmaes") and speed == 1.2 else "")
-            rows.append([METHOD_NAMES[method], _v(speed), tables, _missing_reason(plan, method, speed)])
+            curve = any(r.controller.curve for r in plan.controllers if r.controller.method == method
+                        and abs(r.controller.speed - speed) < 1e-9)
+            rows.append([METHOD_NAMES[method], _v(speed), tables, _missing_reason(plan, method, speed)
+                         + (f"; its training so far: figure '{CURVES_TITLE}'" if curve else "")])
     return Table("Missing controllers", "The paper's rows this run has no controller for; their cells read "
                  "'missing' beside the paper's value.", ["Method", "v* (m/s)", "Tables", "Why"], rows)
 
@@ -280,7 +283,8 @@ def overview(plan, groups, damaged: dict[str, str] | None = None) -> Table:
         planned = sum(len(g.keys) for g in mine)
         bad = len({k for g in mine for k in g.keys if k in damaged})
         source = c.policy or c.params or ""
-        status = f"missing: {r.missing}" if r.missing else f"{done}/{planned} episodes" + (
+        status = f"missing: {r.missing}" + (f"; its training so far: figure '{CURVES_TITLE}'" if c.curve else "") \
+            if r.missing else f"{done}/{planned} episodes" + (
             f" ({bad} damaged in the cache)" if bad else "")
         rows.append([c.label, _v(c.speed), METHOD_NAMES[c.method], source, status])
     if damaged:

@@ -86,12 +86,17 @@ class Controller(_Strict):
     topology: PathText | None = None
     policy: PathText | None = None
     note: str | None = Field(None, max_length=MAX_TEXT)  # said in the report when the controller is missing
+    # its training run's eval.csv (`reflexdsl train`): the report draws the learning curve, so a policy that does
+    # not walk yet (or is not shipped yet) shows how far its training is instead of only "missing"
+    curve: PathText | None = None
 
     @model_validator(mode="after")
     def _sources(self):
         if self.method == "cmaes":
             if self.policy is not None:
                 raise ValueError("a cmaes controller is a parameter file; it takes `params`, not `policy`")
+            if self.curve is not None:
+                raise ValueError("a cmaes controller has no training run: `curve` is for policies")
             if self.params is None:
                 raise ValueError("a cmaes controller needs `params` (a parameter file from `reflexdsl optimize`)")
         elif self.policy is None:

@@ -49,6 +49,7 @@ method = "dep"
 speed = 1.2
 policy = "policies/no_such_policy"
 note = "a test of a missing policy"
+curve = "docs/results/campaign/dep_speed1.2/eval.csv"
 
 [[conditions]]
 name = "nominal"
@@ -121,6 +122,25 @@ def test_a_missing_policy_is_reported_not_fatal(run):
     report = (run["out"] / "report.md").read_text()
     assert "missing: policy policies/no_such_policy not found (a test of a missing policy)" in report
     assert "| DEP-RL | 1.2 | 3-6 | Not trained: policy policies/no_such_policy not found" in report
+
+
+def test_a_policy_that_names_its_training_run_shows_its_learning_curve(run, tmp_path, spawn):
+    """A controller's `curve` (its run's eval.csv) is drawn in the report, missing or not; the missing row says
+    where; an unreadable curve leaves the figure out with the reason, the rest of the report as it was."""
+    report = (run["out"] / "report.md").read_text()
+    assert "a test of a missing policy); its training so far: figure 'Learning curves'" in report
+    assert "**Learning curves.**" in report and (run["out"] / "figures" / "learning_curves.png").stat().st_size > 10_000
+    bad = tmp_path / "bad.toml"
+    bad.write_text(run["protocol"].read_text().replace("docs/results/campaign/dep_speed1.2/eval.csv",
+                                                      str(tmp_path / "nope.csv")))
+    done = _cli(spawn, str(bad), "--out", str(run["out"]), "--report-only", "--no-render", "--no-progress")
+    _, err = done.communicate(timeout=120)
+    assert done.returncode == 0, err
+    report = (run["out"] / "report.md").read_text()
+    assert "learning curve " in report and "nope.csv" in report and "Traceback" not in report + err
+    done = _cli(spawn, str(run["protocol"]), "--out", str(run["out"]), "--report-only", "--no-render",
+                "--no-progress")
+    assert done.communicate(timeout=120) and done.returncode == 0  # the report as the other tests read it
 
 
 def test_a_controller_that_falls_at_once_gets_rows_that_say_so(run):

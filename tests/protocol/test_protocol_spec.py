@@ -86,6 +86,8 @@ def test_a_toml_syntax_error_names_its_line():
     ('noisy = 1', 'noisy = -1', 5, "starts.noisy"),
     ('label = "RL"\n', '', 13, "missing field 'label'"),
     ('params = "topologies/h0918_rs2.speed1.2.params.json"\n', '', 7, "needs `params`"),
+    ('params = "topologies/h0918_rs2.speed1.2.params.json"\n',
+     'params = "topologies/h0918_rs2.speed1.2.params.json"\ncurve = "eval.csv"\n', 7, "`curve` is for policies"),
 ])
 def test_a_mistake_is_reported_at_its_line(old, new, line, words):
     message = _error(GOOD.replace(old, new, 1))
