@@ -58,7 +58,8 @@ def test_every_shipped_policy_is_a_bundle_on_its_own_nominal(monkeypatch):
         found = read_bundle(folder)
         policy = load_policy(folder)
         assert policy.bundle == found and policy.source == folder / "policy.ckpt"
-        assert folder.name.startswith(f"{policy.mode}_") and found.mode == policy.mode
+        method = {"direct": "e2e"}.get(policy.mode, policy.mode)  # the protocol's method names (docs/NAMING.md)
+        assert folder.name.startswith(f"{method}_") and found.mode == policy.mode
         recipe = json.loads((folder / "config.json").read_text())
         assert recipe["env"]["topology"] == found.topology == "topologies/h0918_rs2.reflex"
         if found.mode in MUSCLE_MODES:  # no reflex controller: no nominal copy, the gait thresholds recorded
