@@ -1,6 +1,6 @@
 """`reflexdsl evaluate`: a trained residual policy against the nominal reflex controller (a = 0), episode by
 episode from the same initial states, scored by the same reward; a policy on the muscles (E2E-RL, DEP-RL) alone,
-scored by the reward it was trained on."""
+scored by the same paper's reward."""
 
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ def register(subparsers) -> None:
                     "initial states (seeds 0..N-1 unless --first-seed; by default the starts it was trained on), "
                     "scored by the residual-mode reward; print survival, mean speed, speed error and return per "
                     "episode and on average. A policy on the muscles (E2E-RL `direct`, DEP-RL `dep`) has no a = 0: "
-                    "it runs alone, scored by the reward it was trained on.",
+                    "it runs alone, scored by the same reward.",
         examples=EXAMPLES)
     p.add_argument("policy", help="a shipped policy folder (policies/NAME), or a training run directory or "
                                    "checkpoint from `reflexdsl train` (residual, direct or dep)")

@@ -50,7 +50,7 @@ def test_an_untrained_residual_policy_is_the_nominal_controller(runs, tmp_path, 
 
 def test_a_policy_on_the_muscles_runs_alone(runs, tmp_path, capsys):
     """An E2E-RL (direct) policy has no reflex controller and so no a = 0: evaluate scores it alone, by the
-    reward it was trained on; --params is ignored with a note; --checkpoints chooses among those that survive."""
+    paper's reward; --params is ignored with a note; --checkpoints chooses among those that survive."""
     out = tmp_path / "direct.json"
     assert main(["evaluate", str(runs / "direct"), "--episodes", "2", "--duration", "0.3", "--params", PARAMS,
                  "--json", str(out)]) == 0
