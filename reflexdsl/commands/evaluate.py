@@ -91,6 +91,7 @@ def run(args) -> int:
     if args.checkpoints:
         return _choose_checkpoint(args)
     policy = load_policy_for_user(args.policy)
+    _check_walker_policy(args.policy, policy)
     alone = policy.mode in MUSCLE_MODES
     env, setting = _walker_env(args, policy, args.episodes * (1 if alone else 2))  # the policy's and a = 0's
     try:
@@ -123,6 +124,7 @@ def _choose_checkpoint(args) -> int:
         raise UserError(f"no checkpoint at or after step {args.from_step} in {run_dir / 'checkpoints'}",
                         hint="keep every checkpoint with `reflexdsl train --keep-checkpoints 0`", exit_code=1)
     first = load_policy_for_user(found[0][1])
+    _check_walker_policy(found[0][1], first)
     alone = first.mode in MUSCLE_MODES
     env, setting = _walker_env(args, first, args.episodes)
     seeds = _seeds(args)
@@ -170,6 +172,13 @@ def _policy_of_mode(path, mode: str):
     if policy.mode != mode:
         raise UserError(f"{path}: a {policy.mode!r} policy among the {mode!r} checkpoints of its run", exit_code=1)
     return policy
+
+
+def _check_walker_policy(path, policy) -> None:
+    if policy.mode not in ("residual", *MUSCLE_MODES):
+        raise UserError(f"{path}: a {policy.mode!r} policy ({policy.spec.env_id}) does not drive the walker",
+                        hint="evaluate runs walker policies (residual, direct, dep); a Gymnasium env's policy is "
+                             "scored by its training run's eval.csv", exit_code=1)
 
 
 def _walker_env(args, policy, episodes: int):

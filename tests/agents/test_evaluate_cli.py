@@ -96,6 +96,11 @@ def test_bad_inputs(runs, tmp_path, capsys, fails):
     broken = tmp_path / "broken.ckpt"
     broken.write_bytes(b"not a checkpoint")
     fails(["evaluate", str(broken)], 1, str(broken))
+    gym_run = tmp_path / "pendulum"
+    assert main(["train", "--env-id", "Pendulum-v1", "--steps", "50", "--set", "mpo.steps_before_batches=100",
+                 "--eval-every", "0", "--no-tensorboard", "--out", str(gym_run)]) == 0
+    fails(["evaluate", str(gym_run)], 1, "a 'gym' policy (Pendulum-v1) does not drive the walker")
+    fails(["evaluate", str(gym_run), "--checkpoints"], 1, "a 'gym' policy (Pendulum-v1) does not drive the walker")
 
 
 def test_the_shipped_policy_folder_loads_and_walks(capsys):
