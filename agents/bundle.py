@@ -4,7 +4,7 @@
       bundle.json          the manifest below
       policy.ckpt          the checkpoint (`reflexdsl train`); other *.ckpt of the folder (a first training stage)
                            were trained on the same nominal
-      nominal.params.json  the nominal parameter file the policy was trained on: a copy, never replaced
+      nominal.params.json  the nominal parameter file a residual policy was trained on: a copy, never replaced
       config.json          the training recipe (`reflexdsl train --config`); its env.params names the copy
       summary.json, eval.csv  what was measured
 
@@ -149,8 +149,9 @@ def find_bundle(path: str | Path) -> Bundle | None:
 
 
 def read_bundle(folder: str | Path) -> Bundle:
-    """The manifest of a bundle folder, checked against the folder's files: the nominal copy is there, is the
-    file the policy was trained on (sha256) and was written for the recorded structure. BundleError otherwise."""
+    """The manifest of a bundle folder, checked against the folder's files: the checkpoint is there and, for a
+    residual policy, so is the nominal copy, the file the policy was trained on (sha256), written for the recorded
+    structure; a policy on the muscles names no nominal and records the gait thresholds. BundleError otherwise."""
     folder = Path(folder)
     manifest = folder / MANIFEST
 
