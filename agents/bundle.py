@@ -121,10 +121,10 @@ class Bundle:
                      f"reflexdsl train --config {self.folder / 'config.json'} --out RUN")
         kernel = reflexdsl.compile(topo)
         if self.mode in MUSCLE_MODES:
-            gait = gait_of(kernel)
+            gait, recorded = gait_of(kernel), dict(self.gait or ())
             if gait != self.gait:
-                changed = ", ".join(f"{k} {dict(self.gait or ()).get(k)} -> {v}" for k, v in gait
-                                    if dict(self.gait or ()).get(k) != v) or "its names"
+                changed = ", ".join(f"{k} {recorded.get(k)} -> {v}" for k, v in gait if recorded.get(k) != v) \
+                    or "its names"
                 raise BundleError(
                     f"{path} sets other gait thresholds than the ones the policy in {self.folder} was trained "
                     f"with ({changed})", hint="restore the topology's gait block, or retrain")
@@ -274,7 +274,7 @@ def policy_params(policy, path: str, topology: str | Path | None, params: str | 
     own (a bundle's nominal copy, a run's training file; UserError, exit 1, when that file is not here). For a
     bundle, a given `topology` must have the structure and residual slots it was trained on (BundleError), and a
     `params` whose values differ from its nominal copy runs as asked, with a note on stderr: every recorded
-    result of the bundle is on its nominal."""
+    result of the bundle is on its nominal. A policy on the muscles ignores a given `params`, with a note."""
     import sys
 
     bundle = getattr(policy, "bundle", None)
@@ -286,9 +286,9 @@ def policy_params(policy, path: str, topology: str | Path | None, params: str | 
             raise UserError(f"{params}: the policy's parameter file is not here",
                             hint="run from the directory it was trained in, or give --params", exit_code=1)
         return params
-    if bundle is not None and bundle.nominal is None:
-        print(f"note: {path} is a {bundle.mode} policy on the muscles; it runs no reflex controller and ignores "
-              f"{params}", file=sys.stderr)
+    if policy.mode in MUSCLE_MODES:  # a bundle of one or a run's checkpoint: no reflex controller to set
+        print(f"note: {path} is a {policy.mode} policy on the muscles; it runs no reflex controller and ignores "
+              f"--params {params}", file=sys.stderr)
         return None
     if bundle is not None and Path(params).is_file() and sha256_file(Path(params)) != bundle.nominal_sha256:
         print(f"note: {params} is not the nominal {path} was trained on ({bundle.nominal_path}); the policy runs "

@@ -5,7 +5,6 @@ scored by the same paper's reward."""
 from __future__ import annotations
 
 import argparse
-import sys
 from functools import partial
 from pathlib import Path
 
@@ -189,14 +188,10 @@ def _walker_env(args, policy, episodes: int):
     Returns (env, the settings as recorded in --json)."""
     from reflexdsl.agents.comparison import comparison_setting
 
-    if args.params is not None and policy.mode in MUSCLE_MODES:
-        print(f"note: {args.policy} is a {policy.mode} policy on the muscles; it runs no reflex controller and "
-              f"ignores --params {args.params}", file=sys.stderr)
-        args.params = None
-    elif args.params is not None:
+    if args.params is not None:  # a note when a bundle runs on other values, or a policy on the muscles ignores them
         from reflexdsl.agents.bundle import policy_params
 
-        policy_params(policy, str(args.policy), None, args.params)  # a note when a bundle runs on other values
+        args.params = policy_params(policy, str(args.policy), None, args.params)
     where = comparison_setting(policy.config, params=args.params, speed=args.speed, noise=args.noise, legs=args.legs)
     topology, params, legs = where["topology"], where["params"], where["legs"]
     if policy.mode in MUSCLE_MODES:

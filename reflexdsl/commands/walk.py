@@ -243,9 +243,9 @@ def _policy(args):
     if not args.policy:
         return None, "reflex"
     policy = load_policy_for_user(args.policy)
-    mode = {"residual": "residual", "direct": "direct", "dep": "direct"}.get(policy.mode)
-    if mode is None:
+    if policy.mode == "gym":
         raise UserError(f"{args.policy}: a {policy.mode!r} policy cannot drive the walker", exit_code=1)
+    mode = policy.spec.walker_mode  # residual, or direct (E2E-RL and DEP-RL act on the muscles alike)
     from reflexdsl.agents.bundle import policy_params
 
     args.params = policy_params(policy, args.policy, args.topology, args.params)
